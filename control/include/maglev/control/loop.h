@@ -1,0 +1,87 @@
+// The one loop of the lab: at each sample read the plant's measurement, compute the
+// controller's command, hold it for one sample, record the sample. The same Loop runs a
+// real-time session (the caller paces step()), the physical rig (the plant paces apply()) and
+// batch runs (run()).
+#pragma once
+
+#include "maglev/control/controller.h"
+#include "maglev/control/metrics.h"
+#include "maglev/control/plant.h"
+#include "maglev/control/reference.h"
+
+#include <cstdint>
+#include <iosfwd>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace maglev::control {
+
+// A recorded run, one row per sample, stored by column. Columns, in order:
+//   t_s, reference_m, gap_m (true; measured where the plant does not know it), measured_gap_m,
+//   command, saturated (0/1), the plant's other true states (named with units), then the
+//   controller's estimates (named with units).
+class Trace {
+ public:
+  Trace() = default;
+  Trace(std::vector<std::string> state_columns, std::vector<std::string> estimate_columns);
+  std::span<const std::string> column_names() const { return names_; }
+  size_t rows() const { return columns_.empty() ? 0 : columns_[0].size(); }
+  size_t columns() const { return names_.size(); }
+  std::span<const double> column(size_t index) const;
+  // Throws std::out_of_range naming the column when absent.
+  std::span<const double> column(std::string_view name) const;
+  bool has_column(std::string_view name) const;
+  void reserve(size_t rows);
+  // Appends one row of columns() values. Allocates nothing while rows() < the reserved size.
+  void append(std::span<const double> row);
+  // The columns compute_metrics reads.
+  TraceColumns metric_columns() const;
+  // CSV with a header line of the column names; numbers with 17 significant digits.
+  void write_csv(std::ostream& out) const;
+
+ private:
+  std::vector<std::string> names_;
+  std::vector<std::vector<double>> columns_;
+  std::vector<std::uint8_t> saturated_;
+};
+
+class Loop {
+ public:
+  // The controller's sample time must equal the plant's (within 1e-12 relative);
+  // duration_s > 0 gives round(duration_s / Ts) samples. Throws ParameterError otherwise.
+  // The loop keeps references to plant, controller and reference: they must outlive it.
+  Loop(Plant& plant, Controller& controller, const Reference& reference, double duration_s);
+
+  // Starts the plant, resets the controller, and reserves the whole trace.
+  void start();
+  // One sample. Returns false (and does nothing) once every sample has been taken.
+  bool step();
+  // start() and step() to the end.
+  void run();
+
+  // Swaps the reference from the next sample on (a live change); the caller keeps it alive.
+  void set_reference(const Reference& reference) { reference_ = &reference; }
+
+  long samples_done() const { return k_; }
+  long samples_total() const { return samples_; }
+  double sample_time_s() const { return Ts_; }
+  const Trace& trace() const { return trace_; }
+  // Metrics of the recorded trace, with the plant's event counts.
+  Metrics metrics(const MetricsOptions& options = {}) const;
+
+ private:
+  Plant& plant_;
+  Controller& controller_;
+  const Reference* reference_;
+  double Ts_;
+  long samples_;
+  long k_ = 0;
+  bool started_ = false;
+  Measurement meas_{};
+  Trace trace_;
+  std::vector<double> row_;
+  std::vector<int> state_cols_;   // plant state indices recorded beyond the gap
+};
+
+}  // namespace maglev::control

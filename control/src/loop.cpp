@@ -1,0 +1,148 @@
+// The Loop and its Trace (see loop.h).
+#include "maglev/control/loop.h"
+
+#include <cmath>
+#include <ostream>
+#include <sstream>
+#include <stdexcept>
+
+namespace maglev::control {
+
+Trace::Trace(std::vector<std::string> state_columns, std::vector<std::string> estimate_columns) {
+  names_ = {"t_s", "reference_m", "gap_m", "measured_gap_m", "command", "saturated"};
+  for (auto& s : state_columns) names_.push_back(std::move(s));
+  for (auto& s : estimate_columns) names_.push_back(std::move(s));
+  columns_.resize(names_.size());
+}
+
+std::span<const double> Trace::column(size_t index) const {
+  if (index >= columns_.size()) throw std::out_of_range("trace column index out of range");
+  return columns_[index];
+}
+
+bool Trace::has_column(std::string_view name) const {
+  for (const auto& n : names_)
+    if (n == name) return true;
+  return false;
+}
+
+std::span<const double> Trace::column(std::string_view name) const {
+  for (size_t k = 0; k < names_.size(); ++k)
+    if (names_[k] == name) return columns_[k];
+  throw std::out_of_range("trace has no column '" + std::string(name) + "'");
+}
+
+void Trace::reserve(size_t rows) {
+  for (auto& c : columns_) c.reserve(rows);
+  saturated_.reserve(rows);
+}
+
+void Trace::append(std::span<const double> row) {
+  if (row.size() != columns_.size()) throw std::invalid_argument("trace row has the wrong size");
+  for (size_t k = 0; k < row.size(); ++k) columns_[k].push_back(row[k]);
+  saturated_.push_back(row[5] != 0.0 ? 1 : 0);
+}
+
+TraceColumns Trace::metric_columns() const {
+  TraceColumns c;
+  c.t_s = columns_[0];
+  c.reference_m = columns_[1];
+  c.gap_m = columns_[2];
+  c.measured_gap_m = columns_[3];
+  c.command = columns_[4];
+  c.saturated = saturated_;
+  if (has_column("coil_current_A")) c.current_A = column("coil_current_A");
+  if (has_column("current_estimate_A")) c.current_estimate_A = column("current_estimate_A");
+  return c;
+}
+
+void Trace::write_csv(std::ostream& out) const {
+  for (size_t k = 0; k < names_.size(); ++k) out << (k ? "," : "") << names_[k];
+  out << '\n';
+  const auto old = out.precision(17);
+  for (size_t r = 0; r < rows(); ++r) {
+    for (size_t k = 0; k < columns_.size(); ++k) {
+      if (k) out << ',';
+      if (k == 5) out << (columns_[k][r] != 0.0 ? 1 : 0);
+      else out << columns_[k][r];
+    }
+    out << '\n';
+  }
+  out.precision(old);
+}
+
+Loop::Loop(Plant& plant, Controller& controller, const Reference& reference, double duration_s)
+    : plant_(plant), controller_(controller), reference_(&reference), Ts_(controller.sample_time_s()) {
+  const double Tp = plant.sample_time_s();
+  if (std::abs(Tp - Ts_) > 1e-12 * Ts_) {
+    std::ostringstream os;
+    os << "sample_time_s: the controller's " << Ts_ << " s differs from the plant's " << Tp << " s";
+    throw ParameterError(os.str());
+  }
+  if (!std::isfinite(duration_s) || duration_s <= 0.0) {
+    std::ostringstream os;
+    os << "duration_s = " << duration_s << ": must be a finite number > 0";
+    throw ParameterError(os.str());
+  }
+  samples_ = std::lround(duration_s / Ts_);
+  if (samples_ < 1) throw ParameterError("duration_s: shorter than one sample");
+
+  std::vector<std::string> states;
+  const auto names = plant.state_names();
+  for (int k = 0; k < static_cast<int>(names.size()); ++k) {
+    if (k == plant.gap_index()) continue;
+    state_cols_.push_back(k);
+    states.push_back(names[static_cast<size_t>(k)]);
+  }
+  const auto est = controller.estimate_names();
+  trace_ = Trace(std::move(states), std::vector<std::string>(est.begin(), est.end()));
+  row_.assign(trace_.columns(), 0.0);
+}
+
+void Loop::start() {
+  trace_.reserve(static_cast<size_t>(samples_));
+  controller_.reset();
+  meas_ = plant_.start();
+  k_ = 0;
+  started_ = true;
+}
+
+bool Loop::step() {
+  if (!started_) start();
+  if (k_ >= samples_) return false;
+  const double t = static_cast<double>(k_) * Ts_;
+  const double r = reference_->value(t);
+  const auto x = plant_.true_state();
+  const Command c = controller_.step(meas_, r);
+
+  size_t j = 0;
+  row_[j++] = t;
+  row_[j++] = r;
+  row_[j++] = (!x.empty() && plant_.gap_index() >= 0) ? x[static_cast<size_t>(plant_.gap_index())] : meas_.gap_m;
+  row_[j++] = meas_.gap_m;
+  row_[j++] = c.value;
+  row_[j++] = c.saturated() ? 1.0 : 0.0;
+  for (int s : state_cols_) row_[j++] = x.empty() ? kNaN : x[static_cast<size_t>(s)];
+  for (double e : controller_.estimates()) row_[j++] = e;
+  trace_.append(row_);
+
+  meas_ = plant_.apply(c.value);
+  ++k_;
+  return true;
+}
+
+void Loop::run() {
+  start();
+  while (step()) {
+  }
+}
+
+Metrics Loop::metrics(const MetricsOptions& options) const {
+  Metrics m = compute_metrics(trace_.metric_columns(), options);
+  const PlantEvents ev = plant_.events();
+  m.contact_events = ev.contact_events;
+  m.slip_events = ev.slip_events;
+  return m;
+}
+
+}  // namespace maglev::control

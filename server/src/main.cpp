@@ -1,0 +1,84 @@
+// maglev-lab: the command line of the lab. Subcommands arrive with their issues; today:
+//   maglev-lab design DOC.json     linearization, poles and gains of a design document
+//   maglev-lab version
+#include "maglev/config/design.h"
+#include "maglev/config/experiment.h"
+
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <string>
+
+#ifndef MAGLEV_VERSION
+#define MAGLEV_VERSION "0.0.0"
+#endif
+
+namespace maglev::cli {
+namespace {
+
+constexpr const char* kUsage =
+    "usage: maglev-lab <command> [arguments]\n"
+    "\n"
+    "commands:\n"
+    "  design DOC.json   linearize a preset (or a given system) and compute the requested\n"
+    "                    designs (lqr, dlqr, place, observer, reduced-observer); prints JSON.\n"
+    "                    DOC.json may be - for standard input. See docs/cli.md.\n"
+    "  version           print the version\n"
+    "  help              this text\n";
+
+}  // namespace
+
+// Reads and parses a JSON file; prints a clear error and returns false on failure.
+bool read_json(const std::string& path, nlohmann::json& out) {
+  std::ifstream file;
+  std::istream* in = &std::cin;
+  if (path != "-") {
+    file.open(path);
+    if (!file) {
+      std::cerr << "maglev-lab: cannot open '" << path << "'\n";
+      return false;
+    }
+    in = &file;
+  }
+  try {
+    out = nlohmann::json::parse(*in);
+  } catch (const nlohmann::json::parse_error& e) {
+    std::cerr << "maglev-lab: '" << path << "' is not valid JSON: " << e.what() << "\n";
+    return false;
+  }
+  return true;
+}
+
+int design(int argc, char** argv) {
+  if (argc != 3) {
+    std::cerr << "usage: maglev-lab design DOC.json\n";
+    return 2;
+  }
+  nlohmann::json doc;
+  if (!read_json(argv[2], doc)) return 2;
+  try {
+    std::cout << maglev::config::run_design(doc).dump(2) << "\n";
+    return 0;
+  } catch (const maglev::config::ConfigError& e) {
+    std::cerr << e.to_json().dump(2) << "\n";
+    return 1;
+  }
+}
+
+}  // namespace maglev::cli
+
+int main(int argc, char** argv) {
+  using namespace maglev::cli;
+  const std::string cmd = argc > 1 ? argv[1] : "help";
+  if (cmd == "design") return design(argc, argv);
+  if (cmd == "version" || cmd == "--version") {
+    std::cout << "maglev-lab " << MAGLEV_VERSION << "\n";
+    return 0;
+  }
+  if (cmd == "help" || cmd == "--help" || cmd == "-h") {
+    std::cout << kUsage;
+    return 0;
+  }
+  std::cerr << "maglev-lab: unknown command '" << cmd << "'\n" << kUsage;
+  return 2;
+}
