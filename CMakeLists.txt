@@ -32,6 +32,7 @@ set(MAGLEV_VERSION "${PROJECT_VERSION}")
 
 add_subdirectory(control)
 add_subdirectory(control/config)
+add_subdirectory(sim)
 add_subdirectory(server)
 
 include(CTest)

@@ -9,6 +9,7 @@ BUILD_PACKAGES=(
   cmake ninja-build g++ pkg-config   # the build
   libeigen3-dev                      # linear algebra of the controller core
   nlohmann-json3-dev                 # experiment documents
+  libsundials-dev                    # ARKODE: the simulated rigs
   libgtest-dev libgmock-dev          # unit tests
   libbenchmark-dev                   # benchmarks (bench/)
 )

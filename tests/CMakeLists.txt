@@ -12,3 +12,9 @@ gtest_discover_tests(config_tests DISCOVERY_TIMEOUT 60)
 # The command line, run as a user runs it.
 add_subdirectory(cli)
 
+file(GLOB SIM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cpp)
+add_executable(sim_tests ${SIM_TEST_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/control/alloc_counter.cpp)
+target_include_directories(sim_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/control)
+target_compile_definitions(sim_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(sim_tests PRIVATE maglev_sim GTest::gtest_main maglev_warnings)
+gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60)

@@ -1,6 +1,8 @@
 // maglev-lab: the command line of the lab. Subcommands arrive with their issues; today:
 //   maglev-lab design DOC.json     linearization, poles and gains of a design document
 //   maglev-lab version
+#include "commands.h"
+
 #include "maglev/config/design.h"
 #include "maglev/config/experiment.h"
 
@@ -20,6 +22,10 @@ constexpr const char* kUsage =
     "usage: maglev-lab <command> [arguments]\n"
     "\n"
     "commands:\n"
+    "  simulate DOC.json [--trace FILE.csv]\n"
+    "                    run an experiment document on the simulated rig; prints the expanded\n"
+    "                    document, the metrics and the event counts as JSON; writes the trace.\n"
+    "  presets           every preset with its parameters, units, ranges and paper designs\n"
     "  design DOC.json   linearize a preset (or a given system) and compute the requested\n"
     "                    designs (lqr, dlqr, place, observer, reduced-observer); prints JSON.\n"
     "                    DOC.json may be - for standard input. See docs/cli.md.\n"
@@ -71,6 +77,8 @@ int main(int argc, char** argv) {
   using namespace maglev::cli;
   const std::string cmd = argc > 1 ? argv[1] : "help";
   if (cmd == "design") return design(argc, argv);
+  if (cmd == "simulate") return simulate(argc, argv);
+  if (cmd == "presets") return presets(argc, argv);
   if (cmd == "version" || cmd == "--version") {
     std::cout << "maglev-lab " << MAGLEV_VERSION << "\n";
     return 0;

@@ -1,0 +1,17 @@
+// The subcommands of maglev-lab (one function each, returning the exit status).
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <string>
+
+namespace maglev::cli {
+
+// Reads and parses a JSON file ("-" for standard input); prints a clear error and returns false.
+bool read_json(const std::string& path, nlohmann::json& out);
+
+int design(int argc, char** argv);
+int simulate(int argc, char** argv);
+int presets(int argc, char** argv);
+
+}  // namespace maglev::cli
