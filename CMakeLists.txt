@@ -35,6 +35,11 @@ add_subdirectory(control/config)
 add_subdirectory(sim)
 add_subdirectory(server)
 
+option(MAGLEV_BENCH "Build the benchmarks of bench/" ON)
+if(MAGLEV_BENCH)
+  add_subdirectory(bench)
+endif()
+
 include(CTest)
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)

@@ -13,5 +13,7 @@ bool read_json(const std::string& path, nlohmann::json& out);
 int design(int argc, char** argv);
 int simulate(int argc, char** argv);
 int presets(int argc, char** argv);
+int replicate(int argc, char** argv);
+int identify(int argc, char** argv);
 
 }  // namespace maglev::cli

@@ -22,10 +22,14 @@ constexpr const char* kUsage =
     "usage: maglev-lab <command> [arguments]\n"
     "\n"
     "commands:\n"
-    "  simulate DOC.json [--trace FILE.csv]\n"
+    "  simulate DOC.json [--trace FILE.csv] [--max-duration S]\n"
     "                    run an experiment document on the simulated rig; prints the expanded\n"
     "                    document, the metrics and the event counts as JSON; writes the trace.\n"
+    "                    Runs longer than --max-duration (default 3600 s simulated) are refused.\n"
     "  presets           every preset with its parameters, units, ranges and paper designs\n"
+    "  replicate [--examples DIR] [--markdown]\n"
+    "                    run the papers' experiments and print them beside the papers' figures\n"
+    "  identify DOC.json run an identification experiment on the simulated rig and fit the model\n"
     "  design DOC.json   linearize a preset (or a given system) and compute the requested\n"
     "                    designs (lqr, dlqr, place, observer, reduced-observer); prints JSON.\n"
     "                    DOC.json may be - for standard input. See docs/cli.md.\n"
@@ -79,6 +83,8 @@ int main(int argc, char** argv) {
   if (cmd == "design") return design(argc, argv);
   if (cmd == "simulate") return simulate(argc, argv);
   if (cmd == "presets") return presets(argc, argv);
+  if (cmd == "replicate") return replicate(argc, argv);
+  if (cmd == "identify") return identify(argc, argv);
   if (cmd == "version" || cmd == "--version") {
     std::cout << "maglev-lab " << MAGLEV_VERSION << "\n";
     return 0;

@@ -3,8 +3,10 @@
 
 #include "maglev/config/experiment.h"
 #include "maglev/control/loop.h"
+#include "maglev/sim/batch.h"
 #include "maglev/sim/simulated_rig.h"
 
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 
@@ -18,31 +20,37 @@ using nlohmann::json;
 
 int simulate(int argc, char** argv) {
   std::string doc_path, trace_path;
+  config::ParseOptions options = sim::parse_options();
   for (int k = 2; k < argc; ++k) {
     const std::string a = argv[k];
     if (a == "--trace" && k + 1 < argc) {
       trace_path = argv[++k];
+    } else if (a == "--max-duration" && k + 1 < argc) {
+      char* end = nullptr;
+      options.max_duration_s = std::strtod(argv[++k], &end);
+      if (!end || *end || !(options.max_duration_s > 0)) {
+        std::cerr << "maglev-lab: --max-duration needs a number of seconds > 0\n";
+        return 2;
+      }
     } else if (doc_path.empty() && (a == "-" || a.rfind("--", 0) != 0)) {
       doc_path = a;
     } else {
-      std::cerr << "usage: maglev-lab simulate DOC.json [--trace FILE.csv]\n";
+      std::cerr << "usage: maglev-lab simulate DOC.json [--trace FILE.csv] [--max-duration S]\n";
       return 2;
     }
   }
   if (doc_path.empty()) {
-    std::cerr << "usage: maglev-lab simulate DOC.json [--trace FILE.csv]\n";
+    std::cerr << "usage: maglev-lab simulate DOC.json [--trace FILE.csv] [--max-duration S]\n";
     return 2;
   }
   json doc;
   if (!read_json(doc_path, doc)) return 2;
   try {
-    config::Experiment ex = config::parse_experiment(doc, sim::parse_options());
-    auto rig = sim::make_simulated_rig(ex);
-    control::Loop loop(*rig, *ex.controller, *ex.reference, ex.duration_s);
-    loop.run();
-    const control::Metrics m = loop.metrics(ex.metrics_options);
+    const sim::BatchRun run = sim::run_batch(doc, options);
+    const control::Metrics& m = run.metrics;
+    const control::Loop& loop = *run.loop;
     json out = {{"software_version", MAGLEV_VERSION},
-                {"document", ex.document},
+                {"document", run.experiment.document},
                 {"samples", loop.samples_done()},
                 {"metrics", config::metrics_to_json(m)},
                 {"events", {{"contact_events", m.contact_events}, {"slip_events", m.slip_events}}}};
@@ -64,6 +72,9 @@ int simulate(int argc, char** argv) {
   } catch (const config::ConfigError& e) {
     std::cerr << e.to_json().dump(2) << "\n";
     return 1;
+  } catch (const std::runtime_error& e) {   // the simulation itself failed (a fault, not bad input)
+    std::cerr << json{{"error", e.what()}}.dump(2) << "\n";
+    return 3;
   }
 }
 

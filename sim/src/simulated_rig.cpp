@@ -363,6 +363,9 @@ SimulatedRig::SimulatedRig(std::unique_ptr<ctl::NominalModel> true_model, const 
   check(SUNContext_Create(nullptr, &ctx), "SUNContext_Create");
   m.ctx.reset(ctx);
   m.y.reset(check_ptr(N_VNew_Serial(m.n, ctx), "N_VNew_Serial"));
+  // Fused vector operations: one loop for a Runge–Kutta stage combination instead of a chain of
+  // pairwise sums (ARKODE's clones of y inherit them). Measured in BENCHMARKS.md.
+  check(N_VEnableFusedOps_Serial(m.y.get(), SUNTRUE), "N_VEnableFusedOps_Serial");
   std::copy(m.x0.begin(), m.x0.end(), m.x());
   m.mem.reset(check_ptr(ERKStepCreate(&Impl::rhs, 0.0, m.y.get(), ctx), "ERKStepCreate"));
   check(ERKStepSetUserData(m.mem.get(), &m), "ERKStepSetUserData");
@@ -370,9 +373,14 @@ SimulatedRig::SimulatedRig(std::unique_ptr<ctl::NominalModel> true_model, const 
   realtype c[4] = {0.0, 0.5, 0.5, 1.0};
   realtype A[16] = {0, 0, 0, 0, 0.5, 0, 0, 0, 0, 0.5, 0, 0, 0, 0, 1.0, 0};
   realtype b[4] = {1.0 / 6, 1.0 / 3, 1.0 / 3, 1.0 / 6};
-  m.table.reset(check_ptr(ARKodeButcherTable_Create(4, 4, 0, c, A, b, nullptr), "ARKodeButcherTable_Create"));
-  check(ERKStepSetTable(m.mem.get(), m.table.get()), "ERKStepSetTable");
-  check(ERKStepSetFixedStep(m.mem.get(), m.h), "ERKStepSetFixedStep");
+  if (options.method == IntegratorOptions::Method::rk4_fixed) {
+    m.table.reset(check_ptr(ARKodeButcherTable_Create(4, 4, 0, c, A, b, nullptr), "ARKodeButcherTable_Create"));
+    check(ERKStepSetTable(m.mem.get(), m.table.get()), "ERKStepSetTable");
+    check(ERKStepSetFixedStep(m.mem.get(), m.h), "ERKStepSetFixedStep");
+  } else {   // for comparison (bench/): ARKODE's default adaptive ERK
+    if (!(options.rtol > 0.0) || !(options.atol > 0.0)) throw ctl::ParameterError("rtol, atol: must be > 0");
+    check(ERKStepSStolerances(m.mem.get(), options.rtol, options.atol), "ERKStepSStolerances");
+  }
   check(ERKStepSetMaxNumSteps(m.mem.get(), 100000), "ERKStepSetMaxNumSteps");
   check(ERKStepSetInterpolantType(m.mem.get(), ARK_INTERP_HERMITE), "ERKStepSetInterpolantType");
   m.set_roots(true);
@@ -386,7 +394,7 @@ std::span<const double> SimulatedRig::true_state() const {
 
 long SimulatedRig::rhs_evaluations() const {
   long n = 0;
-  ERKStepGetNumRhsEvals(impl_->mem.get(), &n);
+  check(ERKStepGetNumRhsEvals(impl_->mem.get(), &n), "ERKStepGetNumRhsEvals");
   return n;
 }
 

@@ -3,7 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
+#include <vector>
 #include <cstdio>
 #include <cstdlib>
 #include <unistd.h>
@@ -109,4 +112,67 @@ TEST(CliDesign, BadDocumentsAreRefusedWithThePath) {
 
   r = run("frobnicate", true);
   EXPECT_EQ(r.status, 2);
+}
+
+TEST(CliSimulate, RunsAnExampleAndWritesItsTrace) {
+  char name[] = "/tmp/maglev_trace_XXXXXX";
+  const int fd = mkstemp(name);
+  ASSERT_GE(fd, 0);
+  close(fd);
+  const std::string doc = std::string("\"") + MAGLEV_SOURCE_DIR + "/examples/cauca_pd_table4.json\"";
+  const Result r = run("simulate " + doc + " --trace " + name);
+  ASSERT_EQ(r.status, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["samples"], 4000);
+  EXPECT_EQ(j["document"]["controller"]["parameters"]["Kp"], -0.643);   // expanded from table-4
+  EXPECT_EQ(j["metrics"]["contact_events"], 0);
+  EXPECT_LT(std::abs(j["metrics"]["steady_state_error_m"].get<double>()), 1e-4);
+  FILE* f = std::fopen(name, "r");
+  ASSERT_NE(f, nullptr);
+  int lines = 0;
+  for (int c; (c = std::fgetc(f)) != EOF;) lines += c == '\n';
+  std::fclose(f);
+  std::remove(name);
+  EXPECT_EQ(lines, 4001);   // a header and one row per sample
+}
+
+TEST(CliSimulate, RefusesABadDocumentWithItsPath) {
+  char name[] = "/tmp/maglev_doc_XXXXXX";
+  const int fd = mkstemp(name);
+  ASSERT_GE(fd, 0);
+  const std::string doc = R"({"plant": {"preset": "quanser-maglev", "parameters": {"mass_kg": -1}},
+    "controller": {"type": "state-feedback", "from_paper": "crem"}, "reference": {"type": "constant"},
+    "sample_time_s": 0.5, "duration_s": 7200})";
+  ASSERT_EQ(write(fd, doc.data(), doc.size()), static_cast<ssize_t>(doc.size()));
+  close(fd);
+  const Result s = run(std::string("simulate ") + name, true);
+  std::remove(name);
+  EXPECT_EQ(s.status, 1) << s.out;
+  const auto j = nlohmann::json::parse(s.out);
+  std::vector<std::string> paths;
+  for (const auto& i : j["issues"]) paths.push_back(i["path"]);
+  EXPECT_NE(std::find(paths.begin(), paths.end(), "plant.parameters.mass_kg"), paths.end()) << s.out;
+  EXPECT_NE(std::find(paths.begin(), paths.end(), "sample_time_s"), paths.end()) << s.out;
+  EXPECT_NE(std::find(paths.begin(), paths.end(), "duration_s"), paths.end()) << s.out;
+}
+
+TEST(CliPresets, ListsEveryPresetWithUnitsRangesAndPaperDesigns) {
+  const Result r = run("presets");
+  ASSERT_EQ(r.status, 0);
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["presets"].size(), 3u);
+  for (const auto& p : j["presets"]) {
+    EXPECT_FALSE(p["parameters"].empty());
+    for (const auto& q : p["parameters"]) {
+      EXPECT_TRUE(q.contains("unit"));
+      EXPECT_LE(q["min"].get<double>(), q["default"].get<double>());
+      EXPECT_GE(q["max"].get<double>(), q["default"].get<double>());
+    }
+    EXPECT_FALSE(p["paper_designs"].empty());
+  }
+  EXPECT_EQ(j["presets"][1]["preset"], "ecp-730");
+  bool quantization = false;
+  for (const auto& q : j["presets"][1]["simulation_parameters"])
+    if (q["name"] == "quantization_m") quantization = q["default"].get<double>() == 80e-6;
+  EXPECT_TRUE(quantization);
 }

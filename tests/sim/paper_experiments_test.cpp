@@ -108,3 +108,15 @@ TEST(PaperQuanser, CoriReportsItsCurrentEstimateError) {
   ASSERT_TRUE(r->metrics.current_estimate_mae_A.has_value());
   EXPECT_LT(*r->metrics.current_estimate_mae_A, 0.05);
 }
+
+// PLANTS.md, quanser-maglev: the paper's design loses the ball in simulation once white sensor
+// noise passes roughly 0.1 mm standard deviation at 1 kHz. Checked on either side of it.
+TEST(PaperQuanser, CoriToleratesSmallNoiseAndLosesTheBallWithLarge) {
+  auto doc = example("quanser_cori_steps.json");
+  doc["duration_s"] = 10;
+  doc["plant"]["seed"] = 5;
+  doc["plant"]["parameters"] = {{"noise_std_m", 0.03e-3}};
+  EXPECT_EQ(run(doc)->metrics.contact_events, 0);
+  doc["plant"]["parameters"] = {{"noise_std_m", 0.3e-3}};
+  EXPECT_GT(run(doc)->metrics.contact_events, 0);
+}

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <set>
+#include <sstream>
 
 using namespace maglev;
 using maglev::test::example;
@@ -119,12 +120,13 @@ TEST(SimulatedRig, StaticFrictionHoldsUntilTheForceExceedsIt) {
 TEST(SimulatedRigAccuracy, AgreesWithAFinerIntegrationAtTheSamplePoints) {
   struct Case {
     const char* example;
+    double duration_s;   // long enough to include motion (the quanser steps start at 5 s)
     double bound_m;
   };
-  for (const Case c : {Case{"cauca_pd_table4.json", 1e-7}, Case{"quanser_crem_steps.json", 1e-7},
-                       Case{"ecp_fl_switched.json", 1e-6}}) {
+  for (const Case c : {Case{"cauca_pd_table4.json", 3, 1e-8}, Case{"quanser_crem_steps.json", 8, 1e-8},
+                       Case{"ecp_fl_switched.json", 3, 1e-8}}) {
     auto doc = example(c.example);
-    doc["duration_s"] = 3;
+    doc["duration_s"] = c.duration_s;
     const auto coarse = run(doc);
     sim::IntegratorOptions fine;
     fine.steps_per_sample = 64;
@@ -133,7 +135,10 @@ TEST(SimulatedRigAccuracy, AgreesWithAFinerIntegrationAtTheSamplePoints) {
     double worst = 0;
     for (size_t k = 0; k < a.size(); ++k) worst = std::max(worst, std::abs(a[k] - b[k]));
     EXPECT_LT(worst, c.bound_m) << c.example;
-    RecordProperty(std::string("max_gap_difference_m_") + c.example, std::to_string(worst));
+    EXPECT_GT(worst, 0.0) << c.example << ": the runs are identical; the comparison tests nothing";
+    std::ostringstream os;
+    os << std::scientific << worst;
+    RecordProperty(std::string("max_gap_difference_m_") + c.example, os.str());
   }
 }
 
@@ -179,4 +184,22 @@ TEST(SimulatedRigDocument, RefusesBadPlantParameters) {
                           "plant.parameters.noise_std_m", "plant.parameters.warp"})
       EXPECT_TRUE(paths.count(p)) << p << ": " << e.what();
   }
+}
+
+// The cost of a sample does not grow with the length of a run: the same number of right-hand
+// side evaluations per sample at the start and at the end of a long run.
+TEST(SimulatedRig, WorkPerSampleDoesNotGrowWithTheRun) {
+  auto doc = example("quanser_crem_steps.json");
+  auto e = config::parse_experiment(doc, sim::parse_options());
+  auto rig = sim::make_simulated_rig(e);
+  control::Loop loop(*rig, *e.controller, *e.reference, 30.0);
+  loop.start();
+  for (int k = 0; k < 1000; ++k) loop.step();
+  const long early = rig->rhs_evaluations();
+  for (int k = 0; k < 27000; ++k) loop.step();
+  const long mid = rig->rhs_evaluations();
+  for (int k = 0; k < 1000; ++k) loop.step();
+  const long late = rig->rhs_evaluations() - mid;
+  EXPECT_EQ(late, early);
+  EXPECT_EQ(early, 4000);   // one RK4 step (4 evaluations) per 1 ms sample
 }

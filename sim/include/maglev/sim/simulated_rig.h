@@ -42,8 +42,12 @@ std::vector<config::ExtraParameter> nonideality_parameters(const std::string& pr
 config::ParseOptions parse_options();
 
 struct IntegratorOptions {
-  int steps_per_sample = 1;     // fixed ERK steps per sample, at least
-  double max_step_s = 1e-3;     // and no step longer than this (a 3 ms sample takes 3 steps)
+  enum class Method { rk4_fixed, erk_adaptive };
+  Method method = Method::rk4_fixed;
+  int steps_per_sample = 1;     // rk4_fixed: fixed steps per sample, at least
+  double max_step_s = 1e-3;     // rk4_fixed: and no step longer than this (3 ms → 3 steps)
+  double rtol = 1e-6;           // erk_adaptive: ARKODE's default 4th-order ERK, these tolerances
+  double atol = 1e-9;
 };
 
 class SimulatedRig final : public control::Plant {
