@@ -10,6 +10,7 @@
 
 #include "../../control/config/src/json_reader.h"
 #include "maglev/control/loop.h"
+#include "maglev/control/state_feedback.h"
 #include "maglev/sim/simulated_rig.h"
 
 #include <algorithm>
@@ -19,6 +20,7 @@
 #include <limits>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 
 namespace maglev::sim {
 
@@ -41,10 +43,21 @@ constexpr double kStopMarginEcp_m = 1e-3;
 // touch a stop while averaging.
 constexpr double kHeldToleranceCauca_m = 2.5e-4;
 constexpr double kHeldToleranceEcp_m = 5e-4;
+// ... and its command was not saturated for half of the window or more (a stuck magnet whose
+// integrator ran to the limit: the command says nothing about the static map).
+constexpr double kMaxSaturation = 0.5;
 // "Ball absent" for the amplifier map: the true plant's force constant is set to the smallest
 // the preset accepts, so the magnet neither pulls the ball (it stays on the floor) nor adds the
 // ball's share 2c/y to the inductance: the coil alone, L ≈ L1.
 constexpr double kBallAbsentForceConstant = 1e-7;
+// The equilibrium sweep's holding law (tuned for 50 µm of sensor noise at 2.5 … 7.5 mm, and
+// noise-free at 1.5 mm): LQR weights on (y, v, i), R = 1; the velocity filter's time constant is
+// kHoldTauTimesPole / p with p = sqrt(2 g / y), the ball's unstable pole at the gap (slower
+// filtering, less noise, where the ball is slower).
+const json kHoldQ = {1e3, 1.0, 1.0};
+constexpr double kHoldTauTimesPole = 0.45;
+constexpr double kHoldKi = 5.0;
+constexpr double kHoldMaxOffset = 0.5;
 // The longest identification run accepted (simulated time over every point), s.
 constexpr double kMaxTotal_s = 3600.0;
 
@@ -67,13 +80,15 @@ std::vector<double> linspace(double a, double b, int n) {
   return v;
 }
 
-// An array of numbers, each in `range`, with at least min_count entries (and at most 200).
+// An array of numbers, each in `range` (described by `each`), with at least min_count entries
+// (and at most 200).
 std::vector<double> read_list(ObjectReader& r, const std::string& key, const std::vector<double>& fallback,
-                              Range range, const std::string& what, size_t min_count, Issues& issues) {
+                              Range range, const std::string& each, size_t min_count, Issues& issues) {
   const json* v = r.get(key);
   if (!v) return fallback;
   const std::string path = r.child(key);
-  const std::string accepted = "must be an array of " + std::to_string(min_count) + " to 200 " + what;
+  const std::string accepted = "must be an array of " + std::to_string(min_count) + " to 200 numbers, each " +
+                               range.text() + " (" + each + ")";
   if (!v->is_array() || v->size() < min_count || v->size() > 200) {
     issues.add(path, v, accepted);
     return {};
@@ -84,7 +99,7 @@ std::vector<double> read_list(ObjectReader& r, const std::string& key, const std
     const json& e = (*v)[i];
     const double d = e.is_number() ? e.get<double>() : kNaN;
     if (!std::isfinite(d) || !range.contains(d)) {
-      issues.add(index_path(path, i), &e, "must be " + what + ": " + range.text());
+      issues.add(index_path(path, i), &e, "must be " + range.text() + " (" + each + ")");
       good = false;
     }
     out.push_back(d);
@@ -128,13 +143,63 @@ class RecordingPlant final : public ctl::Plant {
   std::vector<double> current_;
 };
 
+// The integral action of the equilibrium sweep's holding law: u = u_sf + x_I,
+// x_I' = kI·(r − y), around the core's state feedback u_sf designed at the gap. kI is set from
+// the model's closed-loop DC gain G from an input offset to the gap, kI = ki/G, so that the
+// integral's pole is near −ki; with the model's error the state feedback alone would hold the
+// ball off the target, the integral brings the mean measured gap to it. x_I is clamped to
+// ±max_offset and frozen while the output saturates in the direction it pushes (anti-windup).
+class CommandIntegralController final : public ctl::Controller {
+ public:
+  CommandIntegralController(std::unique_ptr<ctl::Controller> inner, double kI, double max_offset)
+      : Controller(inner->sample_time_s(), inner->output_min(), inner->output_max()),
+        inner_(std::move(inner)), kI_(kI), max_(max_offset) {
+    std::vector<std::string> names(inner_->estimate_names().begin(), inner_->estimate_names().end());
+    names.push_back("command_integral");
+    set_estimate_names(std::move(names));
+  }
+  std::string_view type() const override { return "state-feedback+integral"; }
+  void reset() override {
+    inner_->reset();
+    xI_ = 0.0;
+  }
+  ctl::Command step(const ctl::Measurement& m, double reference_m) override {
+    const ctl::Command ci = inner_->step(m, reference_m);
+    if (ci.status == ctl::StepStatus::invalid_measurement) return ci;
+    const ctl::Command c = finish(ci.unsaturated + xI_);
+    const auto e = inner_->estimates();
+    std::copy(e.begin(), e.end(), estimates_.begin());
+    estimates_.back() = xI_;
+    const double d = sample_time_s() * kI_ * (reference_m - m.gap_m);
+    const bool deepens = (c.unsaturated > output_max() && d > 0) || (c.unsaturated < output_min() && d < 0);
+    if (std::isfinite(d) && !deepens) xI_ = std::clamp(xI_ + d, -max_, max_);
+    return c;
+  }
+
+ private:
+  std::unique_ptr<ctl::Controller> inner_;
+  double kI_, max_;
+  double xI_ = 0.0;
+};
+
+// The DC gain from an input offset to the gap of the model linearized at `gap` under u = −K·x
+// (K in gap-first order): G = −C·(A − B·K)⁻¹·B.
+double closed_loop_dc_gain(const ctl::NominalModel& model, double gap, const ctl::Matrix& K_gap_first) {
+  const ctl::Linearization lin = model.linearize_at_gap(gap);
+  const std::vector<int> order = ctl::gap_first_order(model);
+  ctl::Matrix K = ctl::Matrix::Zero(1, model.states());
+  for (size_t k = 0; k < order.size(); ++k)
+    K(0, order[k]) = K_gap_first(0, static_cast<Eigen::Index>(k));
+  const ctl::Matrix Acl = lin.sys.A - lin.sys.B * K;
+  return -(lin.sys.C * Acl.partialPivLu().solve(lin.sys.B))(0, 0);
+}
+
 // What the experiments share: the plant block, the sample time, the controller's model.
 struct Setup {
   std::string type;
   json plant;                     // the document's plant block, without initial_state
   double Ts = 1e-3;
   json model = json::object();    // identification.model → controller.model
-  std::uint64_t seed = 0;
 };
 
 struct Window {
@@ -250,19 +315,22 @@ struct Parsed {
 // (paths are the same: "plant...") and the identification's model overrides (reported under
 // identification.model), and to obtain the true plant's travel and the controller's model.
 std::optional<config::Experiment> probe(const json& plant, double Ts, const json* model, Issues& issues) {
-  json c = {{"type", "open-loop"}, {"profile", {{"type", "constant"}, {"value", 0.0}}}};
+  json c = {{"type", "open-loop"}, {"parameters", {{"profile", {{"type", "constant"}, {"value", 0.0}}}}}};
   if (model) c["model"] = *model;
   json doc = {{"plant", plant}, {"controller", c}, {"reference", {{"type", "constant"}}}, {"duration_s", 1.0}};
   if (std::isfinite(Ts)) doc["sample_time_s"] = Ts;
   try {
     return config::parse_experiment(doc, parse_options());
   } catch (const ConfigError& e) {
+    bool passed = false;
     for (ConfigIssue i : e.issues()) {
       if (i.path.rfind("controller.model", 0) == 0) i.path = "identification.model" + i.path.substr(16);
       if (i.path.rfind("controller", 0) == 0 || i.path.rfind("reference", 0) == 0 || i.path == "duration_s")
-        continue;   // the probe's own parts: cannot fail for a valid plant
+        continue;   // the probe's own parts (refused only because the plant was)
       issues.list().push_back(i);
+      passed = true;
     }
+    if (!passed) throw std::logic_error(std::string("identification: the plant probe was refused: ") + e.what());
     return std::nullopt;
   }
 }
@@ -324,7 +392,6 @@ Parsed parse(const json& doc) {
       issues.add("identification.model", model, "must be a JSON object of parameter names to numbers");
     ex = probe(p, P.setup.Ts, (model && model->is_object()) ? model : nullptr, issues);
     if (ex) {
-      P.setup.seed = ex->plant.seed;
       json pe = ex->document["plant"];
       pe.erase("initial_state");
       out["plant"] = pe;
@@ -344,8 +411,8 @@ Parsed parse(const json& doc) {
     const bool cauca = want == "cauca-lowcost";
     const double margin = cauca ? kStopMarginCauca_m : kStopMarginEcp_m;
     const Range gaps = between(lo + margin, hi - margin);
-    const std::string gap_what = "gaps within the travel [" + num_text(lo) + ", " + num_text(hi) +
-                                 "] m, at least " + num_text(margin * 1e3) + " mm from either stop";
+    const std::string gap_what = "within the travel [" + num_text(lo) + ", " + num_text(hi) + "] m, at least " +
+                                 num_text(margin * 1e3) + " mm from either stop";
     const std::string& t = P.setup.type;
     double settle_default = 2.0, average_default = 1.0;
     if (t == "equilibrium-sweep") {
@@ -356,7 +423,7 @@ Parsed parse(const json& doc) {
       iout["gaps_m"] = P.points;
     } else if (t == "amplifier-map") {
       P.points = read_list(*id, "inputs", linspace(0.1, 1.0, 10), between(0.0, 1.0),
-                           "normalized duties", 2, issues);
+                           "a normalized duty", 2, issues);
       iout["inputs"] = P.points;
       settle_default = 0.5;
       average_default = 0.1;
@@ -454,28 +521,41 @@ json equilibrium_sweep(const Parsed& P, json& warnings) {
     double ueq = 0.0;
     model.equilibrium_at(gap, x.data(), ueq);
     const json init = {{"gap_m", gap}, {"velocity_m_per_s", 0.0}, {"coil_current_A", x(model.current_index())}};
-    // The holding law: LQR with integral action and a reduced-order observer designed on the
-    // controller's model at this gap (so every gap has its own linearization); integral action
-    // makes the mean measured gap equal the target despite the model's error.
-    const json controller = {{"type", "lqr-integral-observer"},
+    // The holding law (see CommandIntegralController): the core's state feedback on the
+    // measured gap and coil current, velocity from the gap through s/(τs + 1), K = lqr on the
+    // controller's model linearized at this gap, with an integral on the reference.
+    const double tau = kHoldTauTimesPole / std::sqrt(2.0 * g / gap);
+    const json controller = {{"type", "state-feedback"},
                              {"parameters", {{"operating_gap_m", gap},
-                                             {"Q", {1e6, 1.0, 1.0, 1e8}},
+                                             {"Q", kHoldQ},
                                              {"R", 1.0},
-                                             {"observer_poles", {-200.0, -250.0}}}}};
-    if (holding.is_null()) holding = controller;
+                                             {"velocity_filter_tau_s", tau}}}};
+    if (holding.is_null()) {
+      holding = controller;
+      holding["parameters"]["operating_gap_m"] = "each gap";
+      holding["parameters"]["velocity_filter_tau_s"] = "0.45/sqrt(2 g/gap): 3.9 ms at 1.5 mm ... 8.8 ms at 7.5 mm";
+      holding["integral"] = {{"law", "u = u_state_feedback + x_I, x_I' = (ki/G)*(r - y), G the model's closed-loop DC gain at the gap"},
+                             {"ki_per_s", kHoldKi}, {"max_offset", kHoldMaxOffset}};
+    }
     auto ex = build(P.setup, init, controller, {{"type", "constant"}, {"value_m", gap}}, T,
                     index_path("identification.gaps_m", k), gap);
+    const auto* sf = dynamic_cast<const ctl::StateFeedbackController*>(ex.controller.get());
+    if (!sf) throw std::logic_error("identification: the holding law is not a state feedback");
+    const double G = closed_loop_dc_gain(model, gap, sf->design().K);
+    ex.controller = std::make_unique<CommandIntegralController>(std::move(ex.controller), kHoldKi / G,
+                                                                kHoldMaxOffset);
     const RunOutput r = run(ex, k, {w});
     const Averages a = average(r, w);
     const long contacts = r.events_end.contact_events - r.events_at[0].contact_events;
-    const bool held = contacts == 0 && std::abs(a.gap_m - gap) <= kHeldToleranceCauca_m;
+    const bool held = contacts == 0 && std::abs(a.gap_m - gap) <= kHeldToleranceCauca_m && a.saturation < kMaxSaturation;
     json pj = point_json(a, contacts);
     pj["target_gap_m"] = gap;
     pj["held"] = held;
     points.push_back(pj);
     if (!held) {
       warnings.push_back("gap " + num_text(gap) + " m: the ball was not held there (mean gap " + num_text(a.gap_m) +
-                         " m, " + std::to_string(contacts) + " contacts while averaging); left out of the fits");
+                         " m, " + std::to_string(contacts) + " contacts while averaging, command saturated " +
+                         num_text(100.0 * a.saturation) + " % of the window); left out of the fits");
       continue;
     }
     y.push_back(a.gap_m);
@@ -511,6 +591,7 @@ json equilibrium_sweep(const Parsed& P, json& warnings) {
   } else {
     warnings.push_back("fewer than two different gaps were held: nothing fitted");
   }
+  fit["used_gaps_m"] = vec_json(y);   // the held points' mean gaps, in the order of the residuals
   fit["model_used"] = {{"mass_kg", m}, {"gravity_m_s2", g}};
   return {{"holding_controller", holding}, {"points", points}, {"fit", fit}};
 }
@@ -527,7 +608,7 @@ json amplifier_map(const Parsed& P, json& warnings) {
     windows.push_back({static_cast<double>(k) * T + P.settle_s, static_cast<double>(k + 1) * T});
   }
   const json controller = {{"type", "open-loop"},
-                           {"profile", {{"type", "steps"}, {"initial", P.points[0]}, {"steps", steps}}}};
+                           {"parameters", {{"profile", {{"type", "steps"}, {"initial", P.points[0]}, {"steps", steps}}}}}};
   auto ex = build(P.setup, json::object(), controller, {{"type", "constant"}},
                   T * static_cast<double>(P.points.size()), "identification.inputs", P.points);
   const RunOutput r = run(ex, 0, windows, [](ctl::NominalModel& plant) {
@@ -560,6 +641,7 @@ json amplifier_map(const Parsed& P, json& warnings) {
   } else {
     warnings.push_back("fewer than two inputs gave a current above current_threshold_A: nothing fitted");
   }
+  fit["used_inputs"] = vec_json(us);   // in the order of the residuals
   fit["model_used"] = {{"resistance_Ohm", R}};
   if (r.events_end.contact_events > 0)
     warnings.push_back("the (absent) ball moved: " + std::to_string(r.events_end.contact_events) + " contact events");
@@ -586,7 +668,8 @@ json static_sweep(const Parsed& P, json& warnings) {
     const Averages a = average(r, w);
     const long contacts = r.events_end.contact_events - r.events_at[0].contact_events;
     const long slips = r.events_end.slip_events - r.events_at[0].slip_events;
-    const bool held = contacts == 0 && std::abs(a.gap_m - h) <= kHeldToleranceEcp_m && a.command > 0.0;
+    const bool held = contacts == 0 && std::abs(a.gap_m - h) <= kHeldToleranceEcp_m && a.command > 0.0 &&
+                      a.saturation < kMaxSaturation;
     json pj = point_json(a, contacts);
     pj.erase("coil_current_A");
     pj["slip_events"] = slips;
@@ -597,7 +680,7 @@ json static_sweep(const Parsed& P, json& warnings) {
       warnings.push_back("height " + num_text(h) + " m: the command saturated while averaging");
     if (!held) {
       warnings.push_back("height " + num_text(h) + " m: the magnet was not held there (mean " + num_text(a.gap_m) +
-                         " m); left out of the fit");
+                         " m, command saturated " + num_text(100.0 * a.saturation) + " % of the window); left out of the fit");
       continue;
     }
     y.push_back(a.gap_m);
@@ -625,6 +708,7 @@ json static_sweep(const Parsed& P, json& warnings) {
   } else {
     warnings.push_back("fewer than two different heights were held: nothing fitted");
   }
+  fit["used_heights_m"] = vec_json(y);   // the held points' mean heights, in the order of the residuals
   fit["model_used"] = {{"mass_kg", m}, {"gravity_m_s2", g}};
   return {{"holding_controller", controller}, {"points", points}, {"fit", fit}};
 }
@@ -650,7 +734,7 @@ json c1_step(const Parsed& P, json& warnings) {
   steps.push_back({{"time_s", P.settle_s}, {"value_m", P.to_m}});
   const json reference = {{"type", "steps"}, {"initial_m", P.from_m}, {"steps", steps}};
   // A placeholder controller for the parser; the cancelling law replaces it.
-  const json placeholder = {{"type", "open-loop"}, {"profile", {{"type", "constant"}, {"value", 0.0}}}};
+  const json placeholder = {{"type", "open-loop"}, {"parameters", {{"profile", {{"type", "constant"}, {"value", 0.0}}}}}};
   auto ex = build(P.setup, {{"gap_m", P.from_m}, {"velocity_m_per_s", 0.0}}, placeholder, reference, T,
                   "identification", nullptr);
   ex.controller = std::make_unique<CancellingLawController>(m, g, a, b, P.kp, P.setup.Ts, model.input_min(),
@@ -688,8 +772,19 @@ json c1_step(const Parsed& P, json& warnings) {
     const double wn = std::sqrt(P.kp);
     fit["damping_ratio"] = zeta;
     fit["c1_continuous_formula_per_s"] = 2.0 * zeta * wn;
-    const double c1 = c1_from_sampled_overshoot(os, P.kp, P.setup.Ts, n_after, P.smoothing);
+    StepModel M;
+    M.kp = P.kp;
+    M.sample_time_s = P.setup.Ts;
+    M.samples = n_after;
+    M.smoothing = P.smoothing;
+    M.gravity_m_s2 = g;
+    M.from_m = P.from_m;
+    M.to_m = P.to_m;
+    const double c1_linear = c1_from_sampled_overshoot(os, M);
+    M.a_m = a;
+    const double c1 = c1_from_sampled_overshoot(os, M);
     fit["c1_per_s"] = num_or_null(c1);
+    fit["c1_linear_sampled_per_s"] = num_or_null(c1_linear);
     if (!std::isfinite(c1)) warnings.push_back("no c1 in [0, 4 sqrt(kp)] gives this overshoot on the sampled model");
     fit["model_c1_per_s"] = model.get("c1_per_s");
     // The period tells whether the cancellation worked: ω_d = π / t_peak vs sqrt(kp)·sqrt(1 − ζ²).
@@ -703,8 +798,10 @@ json c1_step(const Parsed& P, json& warnings) {
   fit["method"] =
       "OS = (peak - final)/(final - initial) of the measured gap (centred moving average of smoothing_samples); "
       "c1_continuous_formula_per_s = 2*zeta*sqrt(kp), zeta = -ln(OS)/sqrt(pi^2 + ln^2(OS)) (the paper's reading); "
-      "c1_per_s = the c1 whose sampled response y'' = -c1*y' + kp*(r - y_k), input held over each sample, has the "
-      "same overshoot (corrects the half-sample delay of the hold, which lowers the apparent damping by about kp*Ts/2)";
+      "c1_linear_sampled_per_s = the c1 whose sampled linear response y'' = -c1*y' + kp*(r - y_k), the input held "
+      "over each sample, has the same overshoot (corrects the half-sample delay of the hold: about -kp*Ts/2 on the "
+      "apparent damping); c1_per_s = the same with the held force varying as ((y_k + a)/(y + a))^4 within the sample "
+      "(a from the model; about +2*g*Ts/(y + a) of apparent damping): the plant of eq. 3 under the law, sampled";
   fit["model_used"] = {{"mass_kg", m}, {"gravity_m_s2", g}, {"a_m", a}, {"b_V_N_m4", b}};
   // The response, decimated to 1 point per 5 ms, for plotting.
   json resp = json::array();
@@ -758,42 +855,49 @@ double damping_from_overshoot(double overshoot) {
   return -l / std::sqrt(kPi * kPi + l * l);
 }
 
-double sampled_overshoot(double c1, double kp, double Ts, long samples, int smoothing) {
-  // Exact zero-order hold of y' = v, v' = −c1·v + w.
-  const double x = c1 * Ts;
-  double p12, p22, g1;
-  if (x < 1e-6) {
-    p12 = Ts * (1.0 - x / 2.0);
-    g1 = Ts * Ts / 2.0 * (1.0 - x / 3.0);
-  } else {
-    p12 = -std::expm1(-x) / c1;
-    g1 = (Ts - p12) / c1;
-  }
-  p22 = std::exp(-x);
-  const double g2 = p12;
-  std::vector<double> ys(static_cast<size_t>(std::max(0L, samples)));
-  double y = 0.0, v = 0.0;
+double sampled_overshoot(double c1, const StepModel& M) {
+  const double Ts = M.sample_time_s, kp = M.kp, g = M.gravity_m_s2, a = M.a_m;
+  const bool linear = std::isnan(a);
+  constexpr int kSub = 20;
+  const double h = Ts / kSub;
+  std::vector<double> ys(static_cast<size_t>(std::max(0L, M.samples)));
+  if (ys.empty() || !(M.to_m != M.from_m)) return kNaN;
+  double y = M.from_m, v = 0.0;
   for (auto& out : ys) {
     out = y;
-    const double w = kp * (1.0 - y);
-    const double yn = y + p12 * v + g1 * w;
-    v = p22 * v + g2 * w;
-    y = yn;
+    const double w = kp * (M.to_m - y) + g;   // the held command, per unit of m·b·(y_k + a)⁴
+    const double sk = y + a;
+    auto acc = [&](double yy, double vv) {
+      if (linear) return -c1 * vv + (w - g);
+      const double r = sk / (yy + a), r2 = r * r;
+      return -c1 * vv - g + w * r2 * r2;
+    };
+    for (int j = 0; j < kSub; ++j) {   // RK4 on (y, v)
+      const double k1y = v, k1v = acc(y, v);
+      const double k2y = v + 0.5 * h * k1v, k2v = acc(y + 0.5 * h * k1y, k2y);
+      const double k3y = v + 0.5 * h * k2v, k3v = acc(y + 0.5 * h * k2y, k3y);
+      const double k4y = v + h * k3v, k4v = acc(y + h * k3y, k4y);
+      y += h / 6.0 * (k1y + 2 * k2y + 2 * k3y + k4y);
+      v += h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v);
+    }
   }
-  if (ys.empty()) return kNaN;
-  const std::vector<double> s = smooth(ys, smoothing);
-  return *std::max_element(s.begin(), s.end()) - 1.0;
+  const std::vector<double> s = smooth(ys, M.smoothing);
+  const double dir = M.to_m > M.from_m ? 1.0 : -1.0;
+  double peak = s.front();
+  for (double x : s)
+    if (dir * x > dir * peak) peak = x;
+  return (peak - M.to_m) / (M.to_m - M.from_m);
 }
 
-double c1_from_sampled_overshoot(double overshoot, double kp, double Ts, long samples, int smoothing) {
+double c1_from_sampled_overshoot(double overshoot, const StepModel& M) {
   if (!std::isfinite(overshoot)) return kNaN;
-  double lo = 0.0, hi = 4.0 * std::sqrt(kp);
-  const double f_lo = sampled_overshoot(lo, kp, Ts, samples, smoothing) - overshoot;
-  const double f_hi = sampled_overshoot(hi, kp, Ts, samples, smoothing) - overshoot;
-  if (!(f_lo >= 0.0 && f_hi <= 0.0)) return kNaN;   // the overshoot decreases with c1
-  for (int it = 0; it < 200 && hi - lo > 1e-12 * (1.0 + hi); ++it) {
+  double lo = 0.0, hi = 4.0 * std::sqrt(M.kp);
+  const double f_lo = sampled_overshoot(lo, M) - overshoot;
+  const double f_hi = sampled_overshoot(hi, M) - overshoot;
+  if (!(f_lo >= 0.0 && f_hi <= 0.0)) return kNaN;
+  for (int it = 0; it < 100 && hi - lo > 1e-9 * (1.0 + hi); ++it) {
     const double mid = 0.5 * (lo + hi);
-    if (sampled_overshoot(mid, kp, Ts, samples, smoothing) - overshoot > 0.0) lo = mid;
+    if (sampled_overshoot(mid, M) - overshoot > 0.0) lo = mid;
     else hi = mid;
   }
   return 0.5 * (lo + hi);

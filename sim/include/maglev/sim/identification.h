@@ -21,6 +21,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -33,7 +34,9 @@ const std::vector<std::string>& identification_types();
 //   { "document": the expanded document (every default explicit),
 //     "points": [...the measured points...],
 //     "fit": {...the fitted parameters, with units, and their residuals...},
-//     "warnings": [...] }
+//     "warnings": [...points left out, saturation...] }
+// and per type: "holding_controller" (the sweeps), "conditions" (amplifier-map: how the ball
+// is absent), "controller" and "events" (c1-step; its "points" are the response every 5 ms).
 // Throws config::ConfigError listing every problem of a bad document (paths, values and what
 // is accepted), before anything runs.
 nlohmann::json run_identification(const nlohmann::json& document);
@@ -50,15 +53,27 @@ LineFit fit_line(const std::vector<double>& x, const std::vector<double>& y);
 // ζ = −ln(OS) / sqrt(π² + ln²(OS)).
 double damping_from_overshoot(double overshoot);
 
-// Overshoot (fraction) of the sampled step response of y'' = −c1·y' + kp·(r − y_k), the input
-// held over each sample of length Ts (the cancelling law of eq. 6 on the rig, without the
-// nonlinearity), from rest at 0 to a unit step, over `samples` samples, after a centred moving
-// average of `smoothing` samples (odd), as the c1-step analysis measures it.
-double sampled_overshoot(double c1, double kp, double Ts, long samples, int smoothing);
-
-// The c1 whose sampled_overshoot equals `overshoot` (bisection on [0, 4·sqrt(kp)]); NaN when
-// no c1 in that range gives it.
-double c1_from_sampled_overshoot(double overshoot, double kp, double Ts, long samples, int smoothing);
+// The step of the cancelling law as the c1-step analysis models it: the plant of eq. 3 under
+// u = m·b·(y_k + a)⁴·(kp·(r − y_k) + g), the command held over each sample of length Ts, so that
+//   y'' = −c1·y' − g + (kp·(r − y_k) + g)·((y_k + a)/(y + a))⁴    between samples.
+// With a_m NaN the last factor is taken as 1 (the linear sampled model
+// y'' = −c1·y' + kp·(r − y_k)). The step goes from rest at from_m to to_m at sample 0; the
+// response is sampled, smoothed by a centred moving average of `smoothing` samples (odd) and
+// its overshoot is (peak − to)/(to − from) over `samples` samples.
+struct StepModel {
+  double kp = 1124.0;
+  double sample_time_s = 1e-3;
+  long samples = 3000;
+  int smoothing = 1;
+  double a_m = std::numeric_limits<double>::quiet_NaN();
+  double gravity_m_s2 = 9.81;
+  double from_m = 0.0, to_m = 1.0;
+};
+// Overshoot (fraction) of that response for a given c1. Integrated with RK4, 20 steps a sample.
+double sampled_overshoot(double c1, const StepModel& model);
+// The c1 whose sampled_overshoot equals `overshoot` (bisection on [0, 4·sqrt(kp)], where the
+// overshoot decreases with c1); NaN when no c1 in that range gives it.
+double c1_from_sampled_overshoot(double overshoot, const StepModel& model);
 
 // The cancelling law of seed 001, eq. 6: u = m·b·(x1 + a)⁴·(kp·(r − x1) + g), with x1 the
 // measured gap (no filter: the law has no velocity term, so the measurement enters once,
