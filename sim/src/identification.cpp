@@ -733,9 +733,10 @@ json c1_step(const Parsed& P, json& warnings) {
   json steps = json::array();
   steps.push_back({{"time_s", P.settle_s}, {"value_m", P.to_m}});
   const json reference = {{"type", "steps"}, {"initial_m", P.from_m}, {"steps", steps}};
-  // A placeholder controller for the parser; the cancelling law replaces it.
-  const json placeholder = {{"type", "open-loop"}, {"parameters", {{"profile", {{"type", "constant"}, {"value", 0.0}}}}}};
-  auto ex = build(P.setup, {{"gap_m", P.from_m}, {"velocity_m_per_s", 0.0}}, placeholder, reference, T,
+  // The experiment parser requires a controller entry; eq. 6's cancelling law is not a document
+  // type, so the document names an open loop and the built controller is swapped for the law.
+  const json parser_controller = {{"type", "open-loop"}, {"parameters", {{"profile", {{"type", "constant"}, {"value", 0.0}}}}}};
+  auto ex = build(P.setup, {{"gap_m", P.from_m}, {"velocity_m_per_s", 0.0}}, parser_controller, reference, T,
                   "identification", nullptr);
   ex.controller = std::make_unique<CancellingLawController>(m, g, a, b, P.kp, P.setup.Ts, model.input_min(),
                                                             model.input_max());
