@@ -12,6 +12,9 @@ BUILD_PACKAGES=(
   libsundials-dev                    # ARKODE: the simulated rigs
   libgtest-dev libgmock-dev          # unit tests
   libbenchmark-dev                   # benchmarks (bench/)
+  libboost1.81-dev libboost-system1.81-dev   # Beast and Asio: the HTTP/WebSocket server
+  libsqlite3-dev                     # runs, users and tokens (SQLite C API)
+  libsodium-dev                      # argon2id password hashes, random tokens
 )
 
 if [[ "${1:-build}" == "--list" ]]; then

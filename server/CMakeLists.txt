@@ -1,6 +1,28 @@
-# The maglev-lab command line. The HTTP/WebSocket server (maglev_server) joins this folder
-# with the lab-server issue.
+# maglev_server: the lab server library (storage, auth, sessions, HTTP/WebSocket on Boost.Beast)
+# and the maglev-lab command line that runs it.
+find_package(Boost 1.81 REQUIRED COMPONENTS system)
+find_package(SQLite3 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+find_package(Threads REQUIRED)
+
+file(GLOB MAGLEV_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/*.cpp)
+add_library(maglev_server STATIC ${MAGLEV_SERVER_SOURCES})
+target_include_directories(maglev_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                           PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
+target_compile_definitions(maglev_server PUBLIC BOOST_BEAST_USE_STD_STRING_VIEW
+                           PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}")
+target_link_libraries(maglev_server PUBLIC maglev_sim maglev_control_config nlohmann_json::nlohmann_json
+                      Boost::system Threads::Threads SQLite::SQLite3 PkgConfig::SODIUM
+                      PRIVATE maglev_warnings)
+
 file(GLOB MAGLEV_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_executable(maglev-lab ${MAGLEV_CLI_SOURCES})
 target_compile_definitions(maglev-lab PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}" MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(maglev-lab PRIVATE maglev_sim maglev_control_config maglev_warnings)
+target_link_libraries(maglev-lab PRIVATE maglev_server maglev_sim maglev_control_config maglev_warnings)
+
+# The OpenAPI document is compiled in, so the served document is the one the tests check.
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json MAGLEV_OPENAPI_TEXT)
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/openapi.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json)
+target_sources(maglev_server PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/openapi.cpp)

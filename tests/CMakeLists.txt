@@ -18,3 +18,11 @@ target_include_directories(sim_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/control
 target_compile_definitions(sim_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(sim_tests PRIVATE maglev_sim GTest::gtest_main maglev_warnings)
 gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60)
+
+file(GLOB SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*.cpp)
+add_executable(server_tests ${SERVER_TEST_SOURCES})
+target_compile_definitions(server_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           MAGLEV_LAB_BIN="$<TARGET_FILE:maglev-lab>" MAGLEV_VERSION_FOR_TESTS="${MAGLEV_VERSION}")
+target_link_libraries(server_tests PRIVATE maglev_server GTest::gtest_main maglev_warnings)
+add_dependencies(server_tests maglev-lab)
+gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")

@@ -1,6 +1,7 @@
 // The Loop and its Trace (see loop.h).
 #include "maglev/control/loop.h"
 
+#include <algorithm>
 #include <cmath>
 #include <ostream>
 #include <sstream>
@@ -72,7 +73,7 @@ void Trace::write_csv(std::ostream& out) const {
 }
 
 Loop::Loop(Plant& plant, Controller& controller, const Reference& reference, double duration_s)
-    : plant_(plant), controller_(controller), reference_(&reference), Ts_(controller.sample_time_s()) {
+    : plant_(plant), controller_(&controller), reference_(&reference), Ts_(controller.sample_time_s()) {
   const double Tp = plant.sample_time_s();
   if (std::abs(Tp - Ts_) > 1e-12 * Ts_) {
     std::ostringstream os;
@@ -101,7 +102,7 @@ Loop::Loop(Plant& plant, Controller& controller, const Reference& reference, dou
 
 void Loop::start() {
   trace_.reserve(static_cast<size_t>(samples_));
-  controller_.reset();
+  controller_->reset();
   meas_ = plant_.start();
   k_ = 0;
   started_ = true;
@@ -113,7 +114,7 @@ bool Loop::step() {
   const double t = static_cast<double>(k_) * Ts_;
   const double r = reference_->value(t);
   const auto x = plant_.true_state();
-  const Command c = controller_.step(meas_, r);
+  const Command c = controller_->step(meas_, r);
 
   size_t j = 0;
   row_[j++] = t;
@@ -123,7 +124,7 @@ bool Loop::step() {
   row_[j++] = c.value;
   row_[j++] = c.saturated() ? 1.0 : 0.0;
   for (int s : state_cols_) row_[j++] = x.empty() ? kNaN : x[static_cast<size_t>(s)];
-  for (double e : controller_.estimates()) row_[j++] = e;
+  for (double e : controller_->estimates()) row_[j++] = e;
   trace_.append(row_);
 
   meas_ = plant_.apply(c.value);
@@ -143,6 +144,20 @@ Metrics Loop::metrics(const MetricsOptions& options) const {
   m.contact_events = ev.contact_events;
   m.slip_events = ev.slip_events;
   return m;
+}
+
+}  // namespace maglev::control
+
+namespace maglev::control {
+
+void Loop::set_controller(Controller& controller) {
+  if (std::abs(controller.sample_time_s() - Ts_) > 1e-12 * Ts_)
+    throw ParameterError("controller: the new controller's sample time differs from the loop's");
+  const auto a = controller.estimate_names();
+  const auto b = controller_->estimate_names();
+  if (!std::equal(a.begin(), a.end(), b.begin(), b.end()))
+    throw ParameterError("controller: the new controller records other estimates (a different law)");
+  controller_ = &controller;
 }
 
 }  // namespace maglev::control

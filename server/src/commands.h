@@ -15,5 +15,7 @@ int simulate(int argc, char** argv);
 int presets(int argc, char** argv);
 int replicate(int argc, char** argv);
 int identify(int argc, char** argv);
+int serve(int argc, char** argv);
+int users(int argc, char** argv);
 
 }  // namespace maglev::cli

@@ -1,5 +1,6 @@
 // maglev-lab: the command line of the lab. Subcommands arrive with their issues; today:
 //   maglev-lab design DOC.json     linearization, poles and gains of a design document
+//   maglev-lab serve / users     the lab server and its account commands
 //   maglev-lab version
 #include "commands.h"
 
@@ -33,6 +34,10 @@ constexpr const char* kUsage =
     "  design DOC.json   linearize a preset (or a given system) and compute the requested\n"
     "                    designs (lqr, dlqr, place, observer, reduced-observer); prints JSON.\n"
     "                    DOC.json may be - for standard input. See docs/cli.md.\n"
+    "  serve [--option value ...]\n"
+    "                    run the lab server (HTTP, WebSocket, SQLite); serve --help lists options\n"
+    "  users list | create NAME ROLE | reset-password NAME\n"
+    "                    the administrator's account commands (same --database as serve)\n"
     "  version           print the version\n"
     "  help              this text\n";
 
@@ -85,6 +90,8 @@ int main(int argc, char** argv) {
   if (cmd == "presets") return presets(argc, argv);
   if (cmd == "replicate") return replicate(argc, argv);
   if (cmd == "identify") return identify(argc, argv);
+  if (cmd == "serve") return serve(argc, argv);
+  if (cmd == "users") return users(argc, argv);
   if (cmd == "version" || cmd == "--version") {
     std::cout << "maglev-lab " << MAGLEV_VERSION << "\n";
     return 0;

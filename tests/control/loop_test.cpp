@@ -103,6 +103,37 @@ TEST(Loop, RefusesMismatchedSampleTimes) {
   EXPECT_THROW(Loop(plant1, pd, *ref, 0.0), ParameterError);
 }
 
+// A live change of the controller: the new law acts from the next sample; a law with other
+// estimates or another sample time is refused and the loop keeps its controller.
+TEST(Loop, SwapsTheControllerAtTheNextSample) {
+  Vector x0(3);
+  x0 << 0.008, 0.0, 0.0;
+  NominalPlant plant(make_cauca_lowcost(), x0, 1e-3);
+  PidController table4(pd_table(4), "pd"), table3(pd_table(3), "pd");
+  auto ref = make_constant({0.005});
+  Loop loop(plant, table4, *ref, 1.0);
+  loop.start();
+  for (int k = 0; k < 500; ++k) loop.step();
+  loop.set_controller(table3);
+  EXPECT_EQ(&loop.controller(), &table3);
+  while (loop.step()) {
+  }
+  // the same run with Table 3 from the start differs only from sample 500 on
+  NominalPlant plant2(make_cauca_lowcost(), x0, 1e-3);
+  PidController again4(pd_table(4), "pd");
+  Loop reference_loop(plant2, again4, *ref, 1.0);
+  reference_loop.run();
+  const auto a = loop.trace().column("command"), b = reference_loop.trace().column("command");
+  for (size_t k = 0; k < 500; ++k) ASSERT_EQ(a[k], b[k]) << k;
+  EXPECT_NE(a[500], b[500]);
+
+  PidParams other = pd_table(4);
+  other.sample_time_s = 2e-3;
+  PidController slower(other, "pd");
+  EXPECT_THROW(loop.set_controller(slower), ParameterError);
+  EXPECT_EQ(&loop.controller(), &table3);
+}
+
 // PLANTS.md, cauca-lowcost: Table 4, Ts = 1 ms, from rest on the floor to r = 5 mm: rises and
 // settles within about 1 s at 5.0 ± 0.1 mm.
 TEST(CaucaLowcostPaper, Table4LevitatesAndSettles) {

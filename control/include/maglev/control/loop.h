@@ -62,6 +62,12 @@ class Loop {
 
   // Swaps the reference from the next sample on (a live change); the caller keeps it alive.
   void set_reference(const Reference& reference) { reference_ = &reference; }
+  // Swaps the controller from the next sample on (a live change of its parameters). The new
+  // controller must have the same sample time and the same estimate columns (same law); it
+  // starts from its constructed state. Throws ParameterError otherwise. The caller keeps it alive.
+  void set_controller(Controller& controller);
+  const Reference& reference() const { return *reference_; }
+  const Controller& controller() const { return *controller_; }
 
   long samples_done() const { return k_; }
   long samples_total() const { return samples_; }
@@ -72,7 +78,7 @@ class Loop {
 
  private:
   Plant& plant_;
-  Controller& controller_;
+  Controller* controller_;
   const Reference* reference_;
   double Ts_;
   long samples_;

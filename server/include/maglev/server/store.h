@@ -1,0 +1,175 @@
+// Storage of the lab server: users, login tokens and runs (experiment document, live changes,
+// full-rate trace in chunks, metrics, outcome). One interface, so that a PostgreSQL backend can
+// join the SQLite one later (ARCHITECTURE.md); SQLite through its C API with RAII wrappers.
+//
+// Threading: a Store may be called from any thread; it serializes writes on one connection and
+// reads on another (WAL mode, so readers never wait for a writer's transaction to commit).
+// Every method throws StoreError with a message naming what failed.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace maglev::server {
+
+class StoreError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+enum class Role { student, instructor, admin };
+const char* to_string(Role role);
+std::optional<Role> parse_role(std::string_view text);
+
+struct User {
+  std::int64_t id = 0;
+  std::string username;
+  Role role = Role::student;
+  std::string password_hash;      // argon2id string (libsodium crypto_pwhash_str)
+  std::int64_t created_at_ms = 0; // Unix time, ms
+};
+
+struct Token {
+  std::int64_t user_id = 0;
+  std::string kind;               // "session" (browser cookie) or "api" (Bearer, scripts)
+  std::int64_t expires_at_ms = 0;
+};
+
+// Outcome of a run: "running" while its session lives, then completed | stopped | aborted | fault.
+struct RunStart {
+  std::int64_t owner_id = 0;
+  nlohmann::json document;             // the expanded experiment document
+  std::string preset;
+  std::string controller_type;
+  std::string rig;                     // "sim:<preset>" or a physical rig id
+  double sample_time_s = 0.0;
+  std::int64_t samples_planned = 0;
+  std::vector<std::string> columns;    // trace column names, in row order
+  std::int64_t started_at_ms = 0;
+  std::string software_version;
+};
+
+// One live change, recorded at the sample index from which it took effect.
+struct RunChange {
+  std::int64_t sample = 0;
+  std::int64_t at_ms = 0;
+  nlohmann::json change;               // {"kind": "reference"|"controller", ...} as applied
+};
+
+// A chunk of consecutive trace rows: sample_count rows of columns.size() float64 values,
+// row-major, little-endian (docs/storage.md). Chunks of a run are numbered from 0 with no gaps;
+// first_sample of chunk n+1 = first_sample + sample_count of chunk n.
+struct TraceChunk {
+  std::int64_t first_sample = 0;
+  std::int64_t sample_count = 0;
+  std::vector<unsigned char> data;     // sample_count * columns * 8 bytes
+};
+
+struct RunFinish {
+  std::string outcome;                 // completed | stopped | aborted | fault
+  std::string reason;                  // why (fault reason, "stopped by user", ...); may be empty
+  nlohmann::json metrics;              // metrics_to_json(...) or null
+  std::int64_t samples_done = 0;
+  std::int64_t late_ticks = 0;
+  std::int64_t ended_at_ms = 0;
+};
+
+struct RunSummary {
+  std::int64_t id = 0;
+  std::int64_t owner_id = 0;
+  std::string owner;                   // username
+  std::string preset, controller_type, rig, outcome, reason;
+  double sample_time_s = 0.0;
+  std::int64_t samples_planned = 0, samples_done = 0, late_ticks = 0;
+  std::int64_t started_at_ms = 0;
+  std::optional<std::int64_t> ended_at_ms;
+  std::string software_version;
+  nlohmann::json metrics;              // null while running
+};
+
+struct RunDetail {
+  RunSummary summary;
+  nlohmann::json document;
+  std::vector<std::string> columns;
+  std::vector<RunChange> changes;
+};
+
+struct RunQuery {
+  std::optional<std::int64_t> owner_id;   // absent: every owner
+  std::optional<std::string> preset, controller_type, outcome;
+  std::optional<std::int64_t> started_after_ms, started_before_ms;
+  // "started_at" | "id" | "preset" | "outcome" | "controller_type" | one metric name of
+  // EXPERIMENT.md ("iae", "settling_time_s", ...): anything else is rejected by the caller.
+  std::string sort = "started_at";
+  bool descending = true;
+  std::int64_t limit = 50;                // 1..1000
+  std::int64_t offset = 0;
+};
+
+struct RunPage {
+  std::vector<RunSummary> runs;
+  std::int64_t total = 0;                 // matching runs, ignoring limit/offset
+};
+
+class Store {
+ public:
+  virtual ~Store() = default;
+
+  // users
+  virtual std::int64_t create_user(const std::string& username, Role role,
+                                   const std::string& password_hash, std::int64_t now_ms) = 0;
+  virtual std::optional<User> find_user(const std::string& username) = 0;
+  virtual std::optional<User> find_user(std::int64_t id) = 0;
+  virtual void set_password_hash(std::int64_t user_id, const std::string& password_hash) = 0;
+  virtual std::vector<User> list_users() = 0;
+  virtual std::int64_t count_users() = 0;
+
+  // tokens: only a hash of a token is stored (the caller hashes; see auth.h)
+  virtual void create_token(const std::string& token_hash, const Token& token) = 0;
+  virtual std::optional<Token> find_token(const std::string& token_hash, std::int64_t now_ms) = 0;
+  virtual void delete_token(const std::string& token_hash) = 0;
+
+  // runs
+  virtual std::int64_t create_run(const RunStart& start) = 0;
+  virtual void append_trace_chunk(std::int64_t run_id, const TraceChunk& chunk) = 0;
+  virtual void add_change(std::int64_t run_id, const RunChange& change) = 0;
+  // Sets samples_done and late_ticks of a running run (called with each flush).
+  virtual void update_progress(std::int64_t run_id, std::int64_t samples_done,
+                               std::int64_t late_ticks) = 0;
+  virtual void finish_run(std::int64_t run_id, const RunFinish& finish) = 0;
+  // At start-up: every run still "running" (left by a crash) becomes "aborted" with the reason
+  // given and the samples it has stored. Returns how many.
+  virtual int abort_running_runs(const std::string& reason, std::int64_t now_ms) = 0;
+  virtual RunPage list_runs(const RunQuery& query) = 0;
+  virtual std::optional<RunDetail> get_run(std::int64_t run_id) = 0;
+  virtual std::vector<TraceChunk> trace_chunks(std::int64_t run_id) = 0;
+  // Deletes the run with its changes and trace. Returns false when there was no such run.
+  virtual bool delete_run(std::int64_t run_id) = 0;
+
+  // Online backup of the whole database into a new file (SQLite backup API). Safe while
+  // sessions write.
+  virtual void backup_to(const std::filesystem::path& destination) = 0;
+  // PRAGMA integrity_check: "ok" or the problems found.
+  virtual std::string integrity_check() = 0;
+  virtual int schema_version() = 0;
+};
+
+// Opens (creating when absent) the SQLite database at `path` (":memory:" for tests), sets WAL
+// mode and busy timeouts, and applies every migrations/NNNN_title.sql newer than the file's
+// PRAGMA user_version, each in its own transaction. Throws StoreError when the database is
+// newer than the code ("database schema version 7 is newer than this maglev-lab (5); upgrade
+// maglev-lab"), when a migration fails (naming the file), or when the file cannot be opened.
+std::unique_ptr<Store> open_sqlite_store(const std::filesystem::path& path,
+                                         const std::filesystem::path& migrations_dir);
+
+// The highest migration number in migrations_dir (the code's schema version).
+int latest_migration(const std::filesystem::path& migrations_dir);
+
+}  // namespace maglev::server

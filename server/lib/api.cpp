@@ -1,0 +1,736 @@
+// Request handling of the lab server: routing, authentication, and every endpoint.
+#include "maglev/server/api.h"
+
+#include "maglev/config/experiment.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#ifndef MAGLEV_VERSION
+#define MAGLEV_VERSION "0.0.0"
+#endif
+
+namespace maglev::server {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kCookie = "maglev_session";
+
+std::int64_t unix_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// An error a request caused: status, message, and optional issues ({path, value, message}).
+struct HttpError {
+  http::status status;
+  std::string message;
+  json issues = nullptr;
+};
+
+Response make_response(const Request& req, http::status status, std::string body, const char* type) {
+  Response res{status, req.version()};
+  res.set(http::field::server, "maglev-lab/" MAGLEV_VERSION);
+  res.set(http::field::content_type, type);
+  res.set(http::field::cache_control, "no-store");
+  res.set("X-Content-Type-Options", "nosniff");
+  res.keep_alive(req.keep_alive());
+  res.body() = std::move(body);
+  res.prepare_payload();
+  return res;
+}
+
+Response json_response(const Request& req, http::status status, const json& body) {
+  return make_response(req, status, body.dump(), "application/json");
+}
+
+Response error_response(const Request& req, const HttpError& e) {
+  json body = {{"error", e.message}, {"status", static_cast<int>(e.status)}};
+  if (!e.issues.is_null()) body["issues"] = e.issues;
+  return json_response(req, e.status, body);
+}
+
+std::vector<std::string> split_path(std::string_view path) {
+  std::vector<std::string> out;
+  size_t i = 0;
+  while (i < path.size()) {
+    while (i < path.size() && path[i] == '/') ++i;
+    if (i >= path.size()) break;
+    size_t j = path.find('/', i);
+    if (j == std::string_view::npos) j = path.size();
+    out.emplace_back(path.substr(i, j - i));
+    i = j;
+  }
+  return out;
+}
+
+bool match(const std::string& pattern, const std::vector<std::string>& segs, std::map<std::string, std::string>& params) {
+  const auto ps = split_path(pattern);
+  if (ps.size() != segs.size()) return false;
+  std::map<std::string, std::string> p;
+  for (size_t i = 0; i < ps.size(); ++i) {
+    if (ps[i].size() > 2 && ps[i].front() == '{' && ps[i].back() == '}') p[ps[i].substr(1, ps[i].size() - 2)] = segs[i];
+    else if (ps[i] != segs[i]) return false;
+  }
+  params = std::move(p);
+  return true;
+}
+
+std::string_view cookie_value(std::string_view header, std::string_view name) {
+  size_t i = 0;
+  while (i < header.size()) {
+    while (i < header.size() && (header[i] == ' ' || header[i] == ';')) ++i;
+    size_t j = header.find(';', i);
+    if (j == std::string_view::npos) j = header.size();
+    auto part = header.substr(i, j - i);
+    auto eq = part.find('=');
+    if (eq != std::string_view::npos && part.substr(0, eq) == name) return part.substr(eq + 1);
+    i = j;
+  }
+  return {};
+}
+
+json parse_body(const Request& req) {
+  if (req.body().empty()) throw HttpError{http::status::bad_request, "request body: a JSON object is required"};
+  try {
+    return json::parse(req.body());
+  } catch (const json::parse_error& e) {
+    throw HttpError{http::status::bad_request, std::string("request body is not valid JSON: ") + e.what()};
+  }
+}
+
+// A JSON object with only the listed keys; each key's type checked by the caller.
+const json& object_with(const json& j, std::initializer_list<const char*> allowed, const std::string& what) {
+  if (!j.is_object()) throw HttpError{http::status::bad_request, what + ": must be a JSON object"};
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    bool ok = false;
+    for (const char* a : allowed) ok = ok || it.key() == a;
+    if (!ok) {
+      std::string list;
+      for (const char* a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
+      throw HttpError{http::status::bad_request, what + "." + it.key() + ": unknown field (accepted: " + list + ")"};
+    }
+  }
+  return j;
+}
+
+std::string string_field(const json& j, const char* key, const std::string& what, bool required = true) {
+  if (!j.contains(key)) {
+    if (required) throw HttpError{http::status::bad_request, what + "." + key + ": is required"};
+    return "";
+  }
+  if (!j[key].is_string()) throw HttpError{http::status::bad_request, what + "." + key + ": must be a string"};
+  return j[key].get<std::string>();
+}
+
+std::int64_t parse_id(const std::string& text, const char* what) {
+  std::int64_t v = 0;
+  if (text.empty() || text.size() > 18) throw HttpError{http::status::not_found, std::string(what) + " not found"};
+  for (char c : text) {
+    if (c < '0' || c > '9') throw HttpError{http::status::not_found, std::string(what) + " not found"};
+    v = v * 10 + (c - '0');
+  }
+  return v;
+}
+
+json user_json(const User& u) {
+  return {{"id", u.id}, {"username", u.username}, {"role", to_string(u.role)}, {"created_at_ms", u.created_at_ms}};
+}
+
+json run_summary_json(const RunSummary& r) {
+  return {{"id", r.id},
+          {"owner_id", r.owner_id},
+          {"owner", r.owner},
+          {"preset", r.preset},
+          {"controller_type", r.controller_type},
+          {"rig", r.rig},
+          {"outcome", r.outcome},
+          {"reason", r.reason},
+          {"sample_time_s", r.sample_time_s},
+          {"samples_planned", r.samples_planned},
+          {"samples_done", r.samples_done},
+          {"late_ticks", r.late_ticks},
+          {"started_at_ms", r.started_at_ms},
+          {"ended_at_ms", r.ended_at_ms ? json(*r.ended_at_ms) : json(nullptr)},
+          {"software_version", r.software_version},
+          {"metrics", r.metrics}};
+}
+
+std::map<std::string, std::string> parse_query(std::string_view q) {
+  std::map<std::string, std::string> out;
+  size_t i = 0;
+  while (i < q.size()) {
+    size_t j = q.find('&', i);
+    if (j == std::string_view::npos) j = q.size();
+    auto part = q.substr(i, j - i);
+    auto eq = part.find('=');
+    auto k = url_decode(part.substr(0, eq), true);
+    auto v = url_decode(eq == std::string_view::npos ? std::string_view{} : part.substr(eq + 1), true);
+    if (!k || !v) throw HttpError{http::status::bad_request, "query string: malformed percent escape"};
+    if (!k->empty()) out[*k] = *v;
+    i = j + 1;
+  }
+  return out;
+}
+
+const char* mime_type(const fs::path& p) {
+  const auto e = p.extension().string();
+  if (e == ".html") return "text/html; charset=utf-8";
+  if (e == ".js" || e == ".mjs") return "text/javascript; charset=utf-8";
+  if (e == ".css") return "text/css; charset=utf-8";
+  if (e == ".json") return "application/json";
+  if (e == ".svg") return "image/svg+xml";
+  if (e == ".png") return "image/png";
+  if (e == ".ico") return "image/x-icon";
+  if (e == ".woff2") return "font/woff2";
+  return "application/octet-stream";
+}
+
+bool can_read_all(const User& u) { return u.role == Role::instructor || u.role == Role::admin; }
+
+// Rebuilds the stored trace of a run as one row-major buffer.
+std::vector<unsigned char> stored_rows(Store& store, std::int64_t run_id, std::int64_t* rows) {
+  std::vector<unsigned char> all;
+  *rows = 0;
+  for (auto& c : store.trace_chunks(run_id)) {
+    all.insert(all.end(), c.data.begin(), c.data.end());
+    *rows += c.sample_count;
+  }
+  return all;
+}
+
+}  // namespace
+
+std::optional<std::string> url_decode(std::string_view text, bool plus_is_space) {
+  std::string out;
+  out.reserve(text.size());
+  for (size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == '%') {
+      if (i + 2 >= text.size()) return std::nullopt;
+      auto hex = [](char h) -> int {
+        if (h >= '0' && h <= '9') return h - '0';
+        if (h >= 'a' && h <= 'f') return h - 'a' + 10;
+        if (h >= 'A' && h <= 'F') return h - 'A' + 10;
+        return -1;
+      };
+      const int a = hex(text[i + 1]), b = hex(text[i + 2]);
+      if (a < 0 || b < 0) return std::nullopt;
+      out += static_cast<char>(a * 16 + b);
+      i += 2;
+    } else if (c == '+' && plus_is_space) {
+      out += ' ';
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+struct App::Call {
+  const Request& req;
+  const RequestContext& ctx;
+  std::map<std::string, std::string> params;   // path parameters
+  std::map<std::string, std::string> query;
+  std::optional<User> user;
+  const Route* route = nullptr;
+
+  const User& need_user() const {
+    if (!user) throw HttpError{http::status::unauthorized, "sign in first: no valid session cookie or Bearer token"};
+    return *user;
+  }
+  const User& need_role(Role minimum) const {
+    const User& u = need_user();
+    const bool ok = minimum == Role::student || (minimum == Role::instructor && u.role != Role::student) ||
+                    (minimum == Role::admin && u.role == Role::admin);
+    if (!ok) throw HttpError{http::status::forbidden, std::string("this needs the ") + to_string(minimum) + " role"};
+    return u;
+  }
+};
+
+const std::vector<Route>& App::routes() {
+  using v = http::verb;
+  static const std::vector<Route> r = {
+      {v::get, "/healthz", "liveness and database check"},
+      {v::get, "/metrics", "Prometheus metrics"},
+      {v::get, "/api/openapi.json", "this API's OpenAPI 3 document"},
+      {v::get, "/api/version", "software version"},
+      {v::post, "/api/login", "sign in: sets the HttpOnly session cookie"},
+      {v::post, "/api/logout", "sign out: revokes the session cookie"},
+      {v::get, "/api/me", "the signed-in user"},
+      {v::post, "/api/tokens", "create a Bearer token for scripts"},
+      {v::get, "/api/presets", "presets with their parameters and paper designs"},
+      {v::get, "/api/users", "list users (admin)"},
+      {v::post, "/api/users", "create a user (admin)"},
+      {v::post, "/api/sessions", "create a real-time session from an experiment document"},
+      {v::get, "/api/sessions", "the caller's live sessions"},
+      {v::get, "/api/sessions/{id}", "a session's state"},
+      {v::post, "/api/sessions/{id}/start", "start a created session"},
+      {v::post, "/api/sessions/{id}/pause", "pause a running session"},
+      {v::post, "/api/sessions/{id}/resume", "resume a paused session"},
+      {v::post, "/api/sessions/{id}/stop", "stop a session"},
+      {v::post, "/api/sessions/{id}/changes", "change the reference or the controller's parameters live"},
+      {v::get, "/api/sessions/{id}/stream", "WebSocket stream of samples and events"},
+      {v::get, "/api/runs", "stored runs (filter, sort, page)"},
+      {v::get, "/api/runs/{id}", "a stored run with its document and changes"},
+      {v::delete_, "/api/runs/{id}", "delete one of your runs"},
+      {v::get, "/api/runs/{id}/trace.csv", "a run's full-rate trace as CSV"},
+      {v::get, "/api/runs/{id}/trace.json", "a run's full-rate trace as JSON columns"},
+      {v::post, "/api/runs/{id}/replay", "re-run the stored document in batch and compare bit for bit"},
+  };
+  return r;
+}
+
+App::App(Store& store, SessionManager& sessions, const ServerOptions& options, ServerMetrics& metrics)
+    : store_(store), sessions_(sessions), options_(options), metrics_(metrics),
+      login_limiter_(options.login_attempts_per_minute) {
+  init_crypto();
+}
+
+std::optional<User> App::authenticate(const Request& req) {
+  std::string token;
+  if (auto it = req.find(http::field::authorization); it != req.end()) {
+    std::string_view v = it->value();
+    if (v.substr(0, 7) == "Bearer ") token = std::string(v.substr(7));
+  }
+  if (token.empty())
+    if (auto it = req.find(http::field::cookie); it != req.end()) token = std::string(cookie_value(it->value(), kCookie));
+  if (token.empty() || token.size() > 128) return std::nullopt;
+  auto t = store_.find_token(token_hash(token), unix_ms());
+  if (!t) return std::nullopt;
+  return store_.find_user(t->user_id);
+}
+
+std::vector<std::string> App::create_demo_accounts() {
+  std::vector<std::string> lines;
+  if (!options_.demo_accounts || store_.count_users() > 0) return lines;
+  for (auto [name, role] : {std::pair{"instructor", Role::instructor}, std::pair{"student", Role::student}}) {
+    const std::string pw = random_password();
+    store_.create_user(name, role, hash_password(pw, options_.hash_cost()), unix_ms());
+    lines.push_back(std::string("demo ") + to_string(role) + ": user '" + name + "', password '" + pw + "'");
+  }
+  return lines;
+}
+
+Response App::handle(const Request& req, const RequestContext& ctx) {
+  const auto t0 = std::chrono::steady_clock::now();
+  Call call{req, ctx, {}, {}, std::nullopt, nullptr};
+  Response res;
+  std::string route_name = "static";
+  try {
+    res = dispatch(call);
+  } catch (const HttpError& e) {
+    res = error_response(req, e);
+  } catch (const config::ConfigError& e) {
+    json issues = e.to_json()["issues"];
+    res = error_response(req, {http::status::bad_request, e.what(), issues});
+  } catch (const SessionError& e) {
+    res = error_response(req, {static_cast<http::status>(e.status()), e.what()});
+  } catch (const StoreError& e) {
+    std::fprintf(stderr, "maglev-lab: storage error on %s: %s\n", std::string(req.target()).c_str(), e.what());
+    res = error_response(req, {http::status::service_unavailable, "storage error; the request was not carried out"});
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "maglev-lab: internal error on %s: %s\n", std::string(req.target()).c_str(), e.what());
+    res = error_response(req, {http::status::internal_server_error, "internal error; the request was not carried out"});
+  }
+  if (call.route) route_name = call.route->pattern;
+  metrics_.observe_request(std::string(req.method_string()), route_name, static_cast<int>(res.result_int()),
+                           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return res;
+}
+
+std::shared_ptr<LabSession> App::authorize_stream(const Request& req, Response* refusal) {
+  const std::string target(req.target());
+  const auto path = target.substr(0, target.find('?'));
+  std::map<std::string, std::string> params;
+  if (!match("/api/sessions/{id}/stream", split_path(path), params)) {
+    *refusal = error_response(req, {http::status::not_found, "no WebSocket endpoint at " + path});
+    return nullptr;
+  }
+  // Origin: browsers always send it; it must be the server's own or an allowed one.
+  if (auto it = req.find(http::field::origin); it != req.end()) {
+    const std::string origin(it->value());
+    bool ok = false;
+    if (options_.allowed_origins.empty()) {
+      std::string host(req[http::field::host]);
+      ok = origin == "http://" + host || origin == "https://" + host;
+    } else {
+      std::stringstream ss(options_.allowed_origins);
+      for (std::string o; std::getline(ss, o, ',');) ok = ok || o == origin;
+    }
+    if (!ok) {
+      *refusal = error_response(req, {http::status::forbidden, "Origin " + origin + " is not allowed to open a stream"});
+      return nullptr;
+    }
+  }
+  std::optional<User> user;
+  try {
+    user = authenticate(req);
+  } catch (const std::exception&) {
+    user.reset();
+  }
+  if (!user) {
+    *refusal = error_response(req, {http::status::unauthorized, "sign in first: no valid session cookie or Bearer token"});
+    return nullptr;
+  }
+  auto s = sessions_.find(params["id"]);
+  if (!s || (s->owner_id() != user->id && !can_read_all(*user))) {
+    *refusal = error_response(req, {http::status::not_found, "session not found"});
+    return nullptr;
+  }
+  return s;
+}
+
+Response App::dispatch(Call& call) {
+  const Request& req = call.req;
+  const std::string target(req.target());
+  const auto qpos = target.find('?');
+  const auto raw_path = target.substr(0, qpos);
+  if (qpos != std::string::npos) call.query = parse_query(std::string_view(target).substr(qpos + 1));
+  auto decoded = url_decode(raw_path, false);
+  if (!decoded || decoded->find('\0') != std::string::npos)
+    throw HttpError{http::status::bad_request, "request path: malformed percent escape"};
+  const std::string& path = *decoded;
+  const auto segs = split_path(path);
+
+  const bool api = path == "/healthz" || path == "/metrics" || path.rfind("/api/", 0) == 0 || path == "/api";
+  if (api) {
+    bool path_known = false;
+    for (const auto& r : routes()) {
+      std::map<std::string, std::string> params;
+      if (!match(r.pattern, segs, params)) continue;
+      path_known = true;
+      if (r.method != req.method()) continue;
+      call.route = &r;
+      call.params = std::move(params);
+      break;
+    }
+    if (!call.route) {
+      if (path_known) throw HttpError{http::status::method_not_allowed, std::string(req.method_string()) + " is not allowed on " + path};
+      throw HttpError{http::status::not_found, "no API route " + path};
+    }
+    call.user = authenticate(req);
+  }
+
+  using v = http::verb;
+  const std::string pat = call.route ? call.route->pattern : "";
+  const auto m = req.method();
+
+  if (!call.route) {  // static files of the front end
+    if (m != v::get && m != v::head) throw HttpError{http::status::method_not_allowed, "static files: only GET"};
+    for (const auto& s : segs)
+      if (s == ".." || s == "." || s.find('\\') != std::string::npos)
+        throw HttpError{http::status::bad_request, "request path: '" + s + "' segments are not allowed"};
+    fs::path root = options_.web_root;
+    fs::path file = root;
+    for (const auto& s : segs) file /= s;
+    std::error_code ec;
+    if (segs.empty() || fs::is_directory(file, ec)) file /= "index.html";
+    const auto canon_root = fs::weakly_canonical(root, ec);
+    const auto canon = fs::weakly_canonical(file, ec);
+    const auto rel = canon.lexically_relative(canon_root);
+    if (ec || rel.empty() || *rel.begin() == "..")
+      throw HttpError{http::status::not_found, "not found: " + path};
+    std::ifstream in(canon, std::ios::binary);
+    if (!in) {
+      if (segs.empty())
+        return make_response(req, http::status::ok,
+                             "<!doctype html><title>maglev-lab</title><h1>maglev-lab</h1><p>The front end is not "
+                             "built (web/dist is missing). The API is at <a href=\"/api/openapi.json\">/api/openapi.json</a>.</p>",
+                             "text/html; charset=utf-8");
+      throw HttpError{http::status::not_found, "not found: " + path};
+    }
+    std::ostringstream body;
+    body << in.rdbuf();
+    auto res = make_response(req, http::status::ok, body.str(), mime_type(canon));
+    res.set(http::field::cache_control, canon.filename() == "index.html" ? "no-cache" : "public, max-age=3600");
+    return res;
+  }
+
+  if (pat == "/healthz") {
+    const int version = store_.schema_version();
+    return json_response(req, http::status::ok, {{"status", "ok"}, {"version", MAGLEV_VERSION}, {"schema_version", version}});
+  }
+  if (pat == "/metrics") return make_response(req, http::status::ok, metrics_.prometheus_text(), "text/plain; version=0.0.4");
+  if (pat == "/api/openapi.json") return json_response(req, http::status::ok, openapi_document());
+  if (pat == "/api/version") return json_response(req, http::status::ok, {{"version", MAGLEV_VERSION}});
+
+  if (pat == "/api/login" || (pat == "/api/tokens" && !call.user)) {
+    const json body = object_with(parse_body(req), {"username", "password"}, "body");
+    const std::string name = string_field(body, "username", "body");
+    const std::string pw = string_field(body, "password", "body");
+    const auto now = std::chrono::steady_clock::now();
+    // failed attempts: login_attempts_per_minute per user name, ten times that per address
+    if (login_limiter_.blocked("user:" + name, now) || login_limiter_.blocked("addr:" + call.ctx.client, now, 10))
+      throw HttpError{http::status::too_many_requests, "too many failed sign-in attempts; wait a minute"};
+    auto user = store_.find_user(name);
+    if (!user || !verify_password(user->password_hash, pw)) {
+      login_limiter_.failed("user:" + name, now);
+      login_limiter_.failed("addr:" + call.ctx.client, now);
+      throw HttpError{http::status::unauthorized, "user name or password is wrong"};
+    }
+    const std::string token = new_token();
+    const std::int64_t expires = unix_ms() + static_cast<std::int64_t>(options_.token_lifetime_s * 1000);
+    const bool cookie = pat == "/api/login";
+    store_.create_token(token_hash(token), {user->id, cookie ? "session" : "api", expires});
+    if (cookie) {
+      auto res = json_response(req, http::status::ok, {{"user", user_json(*user)}, {"expires_at_ms", expires}});
+      res.set(http::field::set_cookie, std::string(kCookie) + "=" + token + "; Path=/; HttpOnly; SameSite=Strict; Max-Age=" +
+                                           std::to_string(static_cast<long>(options_.token_lifetime_s)));
+      return res;
+    }
+    return json_response(req, http::status::created, {{"token", token}, {"expires_at_ms", expires}, {"user", user_json(*user)}});
+  }
+  if (pat == "/api/tokens") {
+    const User& u = call.need_user();
+    if (!req.body().empty()) object_with(parse_body(req), {}, "body");
+    const std::string token = new_token();
+    const std::int64_t expires = unix_ms() + static_cast<std::int64_t>(options_.token_lifetime_s * 1000);
+    store_.create_token(token_hash(token), {u.id, "api", expires});
+    return json_response(req, http::status::created, {{"token", token}, {"expires_at_ms", expires}, {"user", user_json(u)}});
+  }
+  if (pat == "/api/logout") {
+    std::string token;
+    if (auto it = req.find(http::field::cookie); it != req.end()) token = std::string(cookie_value(it->value(), kCookie));
+    if (auto it = req.find(http::field::authorization); it != req.end() && it->value().substr(0, 7) == "Bearer ")
+      token = std::string(it->value().substr(7));
+    if (!token.empty()) store_.delete_token(token_hash(token));
+    auto res = json_response(req, http::status::ok, {{"signed_out", true}});
+    res.set(http::field::set_cookie, std::string(kCookie) + "=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0");
+    return res;
+  }
+  if (pat == "/api/me") return json_response(req, http::status::ok, user_json(call.need_user()));
+
+  if (pat == "/api/presets") {
+    call.need_user();
+    json out = json::array();
+    for (const char* p : {"cauca-lowcost", "ecp-730", "quanser-maglev"}) {
+      auto model = control::make_nominal_model(p);
+      json params = json::array();
+      for (const auto& s : model->parameter_specs())
+        params.push_back({{"name", s.name}, {"value", model->get(s.name)}, {"unit", s.unit}, {"min", s.min}, {"max", s.max},
+                          {"description", s.description}});
+      json extra = json::array();
+      for (const auto& e : sim::parse_options().extra_plant_parameters[p])
+        extra.push_back({{"name", e.name}, {"min", e.min}, {"max", e.max}, {"description", e.description}});
+      out.push_back({{"preset", p},
+                     {"operating_gap_m", model->operating_gap_m()},
+                     {"parameters", params},
+                     {"simulation_parameters", extra},
+                     {"designs", config::paper_designs(p)}});
+    }
+    return json_response(req, http::status::ok, {{"presets", out}, {"min_sample_time_s", config::kMinSampleTime_s},
+                                                 {"max_sample_time_s", config::kMaxSampleTime_s},
+                                                 {"max_session_s", options_.max_session_s}});
+  }
+
+  if (pat == "/api/users") {
+    call.need_role(Role::admin);
+    if (m == v::get) {
+      json out = json::array();
+      for (const auto& u : store_.list_users()) out.push_back(user_json(u));
+      return json_response(req, http::status::ok, {{"users", out}});
+    }
+    const json body = object_with(parse_body(req), {"username", "password", "role"}, "body");
+    const std::string name = string_field(body, "username", "body");
+    const std::string pw = string_field(body, "password", "body");
+    const std::string role_text = string_field(body, "role", "body");
+    if (auto e = check_username_rules(name); !e.empty()) throw HttpError{http::status::bad_request, "body.username: " + e};
+    if (auto e = check_password_rules(pw); !e.empty()) throw HttpError{http::status::bad_request, "body.password: " + e};
+    auto role = parse_role(role_text);
+    if (!role) throw HttpError{http::status::bad_request, "body.role = '" + role_text + "': must be student, instructor or admin"};
+    if (store_.find_user(name)) throw HttpError{http::status::conflict, "body.username: '" + name + "' is taken"};
+    const auto id = store_.create_user(name, *role, hash_password(pw, options_.hash_cost()), unix_ms());
+    return json_response(req, http::status::created, user_json(*store_.find_user(id)));
+  }
+
+  // ---- sessions
+  if (pat == "/api/sessions" && m == v::post) {
+    const User& u = call.need_user();
+    json body = parse_body(req);
+    bool start = false;
+    json document = body;
+    if (body.is_object() && body.contains("experiment")) {
+      object_with(body, {"experiment", "start"}, "body");
+      document = body["experiment"];
+      if (body.contains("start")) {
+        if (!body["start"].is_boolean()) throw HttpError{http::status::bad_request, "body.start: must be true or false"};
+        start = body["start"].get<bool>();
+      }
+    }
+    auto s = sessions_.create(u, document, start);
+    auto res = json_response(req, http::status::created, s->status());
+    res.set(http::field::location, "/api/sessions/" + s->id());
+    return res;
+  }
+  if (pat == "/api/sessions") {
+    const User& u = call.need_user();
+    json out = json::array();
+    for (auto& s : sessions_.list(u.role == Role::student ? std::optional(u.id) : std::nullopt)) out.push_back(s->status());
+    return json_response(req, http::status::ok, {{"sessions", out}});
+  }
+  if (pat.rfind("/api/sessions/{id}", 0) == 0) {
+    const User& u = call.need_user();
+    auto s = sessions_.find(call.params["id"]);
+    const bool mine = s && s->owner_id() == u.id;
+    if (!s || (!mine && !can_read_all(u))) throw HttpError{http::status::not_found, "session not found"};
+    if (pat == "/api/sessions/{id}") return json_response(req, http::status::ok, s->status());
+    if (pat == "/api/sessions/{id}/stream")
+      throw HttpError{http::status::upgrade_required, "this endpoint is a WebSocket: send an Upgrade request"};
+    if (!mine && u.role != Role::admin) throw HttpError{http::status::forbidden, "only the session's owner can control it"};
+    if (pat == "/api/sessions/{id}/changes") {
+      json out = sessions_.change(*s, parse_body(req));
+      return json_response(req, http::status::ok, out);
+    }
+    if (!req.body().empty()) object_with(parse_body(req), {}, "body");
+    if (pat == "/api/sessions/{id}/start") sessions_.start(*s);
+    else if (pat == "/api/sessions/{id}/pause") sessions_.pause(*s);
+    else if (pat == "/api/sessions/{id}/resume") sessions_.resume(*s);
+    else if (pat == "/api/sessions/{id}/stop") sessions_.stop(*s);
+    return json_response(req, http::status::ok, s->status());
+  }
+
+  // ---- runs
+  if (pat == "/api/runs") {
+    const User& u = call.need_user();
+    RunQuery q;
+    for (const auto& [k, val] : call.query) {
+      auto int_param = [&](std::int64_t lo, std::int64_t hi) {
+        std::int64_t x = 0;
+        size_t used = 0;
+        try {
+          x = std::stoll(val, &used);
+        } catch (...) {
+          used = 0;
+        }
+        if (used != val.size() || val.empty() || x < lo || x > hi)
+          throw HttpError{http::status::bad_request, "query " + k + " = '" + val + "': must be an integer in [" +
+                                                         std::to_string(lo) + ", " + std::to_string(hi) + "]"};
+        return x;
+      };
+      if (k == "preset") q.preset = val;
+      else if (k == "controller_type") q.controller_type = val;
+      else if (k == "outcome") q.outcome = val;
+      else if (k == "owner") {
+        if (u.role == Role::student) throw HttpError{http::status::forbidden, "query owner: students see only their own runs"};
+        auto owner = store_.find_user(val);
+        if (!owner) return json_response(req, http::status::ok, {{"runs", json::array()}, {"total", 0}});
+        q.owner_id = owner->id;
+      } else if (k == "sort") q.sort = val;
+      else if (k == "order") {
+        if (val != "asc" && val != "desc") throw HttpError{http::status::bad_request, "query order = '" + val + "': must be asc or desc"};
+        q.descending = val == "desc";
+      } else if (k == "limit") q.limit = int_param(1, 1000);
+      else if (k == "offset") q.offset = int_param(0, std::int64_t{1} << 40);
+      else if (k == "started_after_ms") q.started_after_ms = int_param(0, std::int64_t{1} << 50);
+      else if (k == "started_before_ms") q.started_before_ms = int_param(0, std::int64_t{1} << 50);
+      else
+        throw HttpError{http::status::bad_request, "query " + k + ": unknown parameter (accepted: preset, controller_type, "
+                                                              "outcome, owner, sort, order, limit, offset, started_after_ms, started_before_ms)"};
+    }
+    if (u.role == Role::student) q.owner_id = u.id;
+    RunPage page;
+    try {
+      page = store_.list_runs(q);
+    } catch (const StoreError& e) {
+      throw HttpError{http::status::bad_request, std::string("query sort: ") + e.what()};
+    }
+    json out = json::array();
+    for (const auto& r : page.runs) out.push_back(run_summary_json(r));
+    return json_response(req, http::status::ok, {{"runs", out}, {"total", page.total}, {"limit", q.limit}, {"offset", q.offset}});
+  }
+  if (pat.rfind("/api/runs/{id}", 0) == 0) {
+    const User& u = call.need_user();
+    const auto id = parse_id(call.params["id"], "run");
+    auto run = store_.get_run(id);
+    const bool mine = run && run->summary.owner_id == u.id;
+    if (!run || (!mine && !can_read_all(u))) throw HttpError{http::status::not_found, "run not found"};
+    if (pat == "/api/runs/{id}" && m == v::get) {
+      json j = run_summary_json(run->summary);
+      j["document"] = run->document;
+      j["columns"] = run->columns;
+      json changes = json::array();
+      for (const auto& c : run->changes) changes.push_back({{"sample", c.sample}, {"at_ms", c.at_ms}, {"change", c.change}});
+      j["changes"] = changes;
+      return json_response(req, http::status::ok, j);
+    }
+    if (m == v::delete_) {
+      if (!mine && u.role != Role::admin) throw HttpError{http::status::forbidden, "only the run's owner can delete it"};
+      if (run->summary.outcome == "running") throw HttpError{http::status::conflict, "the run's session is still live; stop it first"};
+      store_.delete_run(id);
+      return json_response(req, http::status::ok, {{"deleted", id}});
+    }
+    const size_t cols = run->columns.size();
+    std::int64_t rows = 0;
+    auto data = stored_rows(store_, id, &rows);
+    auto value = [&](std::int64_t r, size_t c) {
+      double x;
+      std::memcpy(&x, data.data() + (static_cast<size_t>(r) * cols + c) * 8, 8);
+      return x;
+    };
+    if (pat == "/api/runs/{id}/trace.csv") {
+      std::string out;
+      for (size_t c = 0; c < cols; ++c) out += (c ? "," : "") + run->columns[c];
+      out += "\n";
+      char buf[32];
+      for (std::int64_t r = 0; r < rows; ++r) {
+        for (size_t c = 0; c < cols; ++c) {
+          std::snprintf(buf, sizeof buf, "%.17g", value(r, c));
+          if (c) out += ',';
+          out += buf;
+        }
+        out += '\n';
+      }
+      auto res = make_response(req, http::status::ok, std::move(out), "text/csv; charset=utf-8");
+      res.set(http::field::content_disposition, "attachment; filename=\"run-" + std::to_string(id) + ".csv\"");
+      return res;
+    }
+    if (pat == "/api/runs/{id}/trace.json") {
+      json columns = json::object();
+      for (size_t c = 0; c < cols; ++c) {
+        json col = json::array();
+        for (std::int64_t r = 0; r < rows; ++r) {
+          const double x = value(r, c);
+          col.push_back(std::isfinite(x) ? json(x) : json(nullptr));
+        }
+        columns[run->columns[c]] = std::move(col);
+      }
+      return json_response(req, http::status::ok, {{"run_id", id}, {"sample_time_s", run->summary.sample_time_s},
+                                                   {"rows", rows}, {"columns", run->columns}, {"data", columns}});
+    }
+    if (pat == "/api/runs/{id}/replay") {
+      if (!req.body().empty()) object_with(parse_body(req), {}, "body");
+      auto replayed = replay_run(run->document, run->changes, static_cast<long>(rows));
+      const auto& tr = replayed->loop().trace();
+      json result = {{"run_id", id}, {"samples_stored", rows}, {"samples_replayed", tr.rows()}};
+      bool same_columns = tr.columns() == cols;
+      for (size_t c = 0; same_columns && c < cols; ++c) same_columns = tr.column_names()[c] == run->columns[c];
+      if (!same_columns || static_cast<std::int64_t>(tr.rows()) != rows) {
+        result["matches"] = false;
+        result["reason"] = same_columns ? "the replay has another number of samples" : "the replay records other columns";
+        return json_response(req, http::status::ok, result);
+      }
+      const auto mine_rows = trace_chunk(tr, 0, static_cast<long>(rows));
+      result["matches"] = mine_rows.data == data;
+      if (mine_rows.data != data) {
+        for (size_t i = 0; i < data.size(); i += 8)
+          if (std::memcmp(&data[i], &mine_rows.data[i], 8) != 0) {
+            const size_t cell = i / 8;
+            result["first_difference"] = {{"sample", cell / cols}, {"column", run->columns[cell % cols]}};
+            break;
+          }
+      }
+      return json_response(req, http::status::ok, result);
+    }
+  }
+  throw HttpError{http::status::not_found, "no API route " + path};
+}
+
+}  // namespace maglev::server

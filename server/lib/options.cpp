@@ -1,0 +1,212 @@
+// `maglev-lab serve` options: defaults < config file < environment < command line.
+#include "maglev/server/options.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+namespace maglev::server {
+namespace {
+
+struct Field {
+  OptionInfo info;
+  std::function<void(ServerOptions&, const std::string&)> set;
+  std::function<std::string(const ServerOptions&)> get;
+};
+
+long long to_integer(const std::string& name, const std::string& v, long long lo, long long hi) {
+  size_t used = 0;
+  long long x = 0;
+  try {
+    x = std::stoll(v, &used);
+  } catch (...) {
+    used = 0;
+  }
+  if (used != v.size() || v.empty() || x < lo || x > hi) {
+    std::ostringstream os;
+    os << "option " << name << " = '" << v << "': must be an integer in [" << lo << ", " << hi << "]";
+    throw OptionsError(os.str());
+  }
+  return x;
+}
+
+double to_real(const std::string& name, const std::string& v, double lo, double hi) {
+  size_t used = 0;
+  double x = 0;
+  try {
+    x = std::stod(v, &used);
+  } catch (...) {
+    used = 0;
+  }
+  if (used != v.size() || v.empty() || !std::isfinite(x) || x < lo || x > hi) {
+    std::ostringstream os;
+    os << "option " << name << " = '" << v << "': must be a number in [" << lo << ", " << hi << "]";
+    throw OptionsError(os.str());
+  }
+  return x;
+}
+
+bool to_bool(const std::string& name, const std::string& v) {
+  if (v == "true" || v == "1" || v == "yes") return true;
+  if (v == "false" || v == "0" || v == "no") return false;
+  throw OptionsError("option " + name + " = '" + v + "': must be true or false");
+}
+
+#define STR_FIELD(member, desc)                                                              \
+  Field{{#member, desc, ServerOptions{}.member},                                             \
+        [](ServerOptions& o, const std::string& v) { o.member = v; },                        \
+        [](const ServerOptions& o) { return o.member; }}
+#define INT_FIELD(member, lo, hi, desc)                                                     \
+  Field{{#member, desc, std::to_string(ServerOptions{}.member)},                            \
+        [](ServerOptions& o, const std::string& v) {                                        \
+          o.member = static_cast<decltype(o.member)>(to_integer(#member, v, lo, hi));       \
+        },                                                                                  \
+        [](const ServerOptions& o) { return std::to_string(o.member); }}
+#define REAL_FIELD(member, lo, hi, desc)                                                    \
+  Field{{#member, desc, fmt(ServerOptions{}.member)},                                       \
+        [](ServerOptions& o, const std::string& v) { o.member = to_real(#member, v, lo, hi); }, \
+        [](const ServerOptions& o) { return fmt(o.member); }}
+
+std::string fmt(double x) {
+  std::ostringstream os;
+  os << x;
+  return os.str();
+}
+
+const std::vector<Field>& fields() {
+  static const std::vector<Field> table = {
+      STR_FIELD(address, "address to listen on"),
+      INT_FIELD(port, 0, 65535, "TCP port (0: any free port, printed at start)"),
+      STR_FIELD(database, "SQLite database file (created with its folder when absent)"),
+      STR_FIELD(web_root, "folder of the built front end served at / (web/dist)"),
+      STR_FIELD(migrations, "folder of the numbered SQL migrations applied at start"),
+      INT_FIELD(threads, 1, 64, "network threads (HTTP and WebSocket)"),
+      INT_FIELD(scheduler_threads, 1, 64, "threads running the real-time session loops"),
+      INT_FIELD(max_body_bytes, 1024, 1LL << 30, "largest request body accepted (413 beyond)"),
+      INT_FIELD(max_ws_message_bytes, 256, 1LL << 24, "largest WebSocket message accepted from a client"),
+      INT_FIELD(max_sessions_per_user, 1, 10000, "live sessions one user may hold at once"),
+      INT_FIELD(max_sessions_total, 1, 100000, "live sessions on this server at once"),
+      REAL_FIELD(max_session_s, 0.001, 86400.0, "longest experiment duration of a real-time session, s"),
+      REAL_FIELD(idle_timeout_s, 1.0, 86400.0, "a created or paused session untouched this long is stopped, s"),
+      INT_FIELD(login_attempts_per_minute, 1, 100000, "failed sign-ins per user name per minute (ten times as many per client address)"),
+      REAL_FIELD(frame_rate_hz, 1.0, 1000.0, "WebSocket frames per second sent to each viewer"),
+      INT_FIELD(ws_queue_frames, 1, 100000, "frames queued for a slow viewer before frames are dropped"),
+      INT_FIELD(ws_send_buffer_bytes, 0, 1 << 26, "kernel send buffer of a viewer's socket, bytes (0: the system's)"),
+      STR_FIELD(allowed_origins, "comma-separated Origins allowed to open WebSockets (empty: the Host itself)"),
+      STR_FIELD(password_cost, "argon2id cost: interactive, moderate, or minimal (tests only)"),
+      Field{{"demo_accounts", "create a demo instructor and student on an empty database", "true"},
+            [](ServerOptions& o, const std::string& v) { o.demo_accounts = to_bool("demo_accounts", v); },
+            [](const ServerOptions& o) { return std::string(o.demo_accounts ? "true" : "false"); }},
+      REAL_FIELD(token_lifetime_s, 60.0, 365 * 86400.0, "lifetime of a login or API token, s"),
+  };
+  return table;
+}
+
+const Field* find(const std::string& name) {
+  for (const auto& f : fields())
+    if (f.info.name == name) return &f;
+  return nullptr;
+}
+
+std::string upper(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return s;
+}
+
+void check(const ServerOptions& o) {
+  if (o.password_cost != "interactive" && o.password_cost != "moderate" && o.password_cost != "minimal")
+    throw OptionsError("option password_cost = '" + o.password_cost +
+                       "': must be interactive, moderate or minimal");
+}
+
+}  // namespace
+
+HashCost ServerOptions::hash_cost() const {
+  if (password_cost == "minimal") return HashCost::minimal;
+  if (password_cost == "moderate") return HashCost::moderate;
+  return HashCost::interactive;
+}
+
+std::vector<OptionInfo> option_table() {
+  std::vector<OptionInfo> out;
+  for (const auto& f : fields()) out.push_back(f.info);
+  return out;
+}
+
+ServerOptions parse_server_options(const std::vector<std::string>& args,
+                                   const std::map<std::string, std::string>& environment, bool* help) {
+  ServerOptions o;
+  if (help) *help = false;
+  // command-line pairs first collected, so that --config is known before the file is read
+  std::vector<std::pair<std::string, std::string>> cli;
+  std::string config_file;
+  if (auto it = environment.find("MAGLEV_CONFIG"); it != environment.end()) config_file = it->second;
+  for (size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--help" || a == "-h") {
+      if (help) *help = true;
+      continue;
+    }
+    if (a.rfind("--", 0) != 0) throw OptionsError("unexpected argument '" + a + "' (options start with --)");
+    std::string name = a.substr(2), value;
+    if (auto eq = name.find('='); eq != std::string::npos) {
+      value = name.substr(eq + 1);
+      name = name.substr(0, eq);
+    } else {
+      if (i + 1 >= args.size()) throw OptionsError("option --" + name + " needs a value");
+      value = args[++i];
+    }
+    for (char& c : name)
+      if (c == '-') c = '_';
+    if (name == "config") {
+      config_file = value;
+      continue;
+    }
+    if (!find(name)) throw OptionsError("unknown option --" + name + " (see maglev-lab serve --help)");
+    cli.emplace_back(name, value);
+  }
+  if (!config_file.empty()) {
+    std::ifstream in(config_file);
+    if (!in) throw OptionsError("cannot open the config file '" + config_file + "'");
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(in);
+    } catch (const std::exception& e) {
+      throw OptionsError("config file '" + config_file + "' is not valid JSON: " + e.what());
+    }
+    if (!j.is_object()) throw OptionsError("config file '" + config_file + "' must hold a JSON object");
+    for (const auto& [key, value] : j.items()) {
+      const Field* f = find(key);
+      if (!f) throw OptionsError("config file '" + config_file + "': unknown option '" + key + "'");
+      f->set(o, value.is_string() ? value.get<std::string>() : value.dump());
+    }
+  }
+  for (const auto& f : fields()) {
+    if (auto it = environment.find("MAGLEV_" + upper(f.info.name)); it != environment.end())
+      f.set(o, it->second);
+  }
+  for (const auto& [name, value] : cli) find(name)->set(o, value);
+  check(o);
+  return o;
+}
+
+std::string options_help() {
+  std::ostringstream os;
+  os << "usage: maglev-lab serve [--config FILE.json] [--option value ...]\n\n"
+        "Runs the lab server. Each option can also be given in the JSON config file (key as\n"
+        "below) or as the environment variable MAGLEV_<OPTION> (upper case); the command line\n"
+        "wins over the environment, which wins over the file.\n\noptions:\n";
+  for (const auto& f : fields()) {
+    std::string flag = f.info.name;
+    for (char& c : flag)
+      if (c == '_') c = '-';
+    os << "  --" << flag << " (default " << (f.info.default_text.empty() ? "\"\"" : f.info.default_text)
+       << ")\n      " << f.info.description << "\n";
+  }
+  return os.str();
+}
+
+}  // namespace maglev::server

@@ -1,0 +1,319 @@
+// Listener, HTTP session and WebSocket session on Boost.Beast (see server.h).
+#include "maglev/server/server.h"
+
+#include <boost/asio/signal_set.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+
+#include <cstring>
+#include <deque>
+#include <filesystem>
+#include <optional>
+#include <thread>
+#include <vector>
+
+namespace maglev::server {
+
+namespace beast = boost::beast;
+namespace net = boost::asio;
+namespace websocket = beast::websocket;
+using tcp = net::ip::tcp;
+
+namespace {
+
+// ---------------------------------------------------------------- WebSocket session
+class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebSocketSession> {
+ public:
+  WebSocketSession(tcp::socket&& socket, App& app, std::shared_ptr<LabSession> session)
+      : ws_(std::move(socket)), app_(app), session_(std::move(session)) {}
+
+  ~WebSocketSession() override = default;
+
+  void run(Request req) {
+    if (const int bytes = app_.options().ws_send_buffer_bytes; bytes > 0) {
+      beast::error_code ec;
+      beast::get_lowest_layer(ws_).socket().set_option(net::socket_base::send_buffer_size(bytes), ec);
+    }
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.read_message_max(static_cast<std::uint64_t>(app_.options().max_ws_message_bytes));
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, "maglev-lab"); }));
+    ws_.async_accept(req, beast::bind_front_handler(&WebSocketSession::on_accept, shared_from_this()));
+  }
+
+  bool send(std::shared_ptr<const std::string> message, bool binary) override {
+    // Called from a scheduler thread: count, queue on our strand, never block.
+    if (binary) {
+      const auto queued = queued_.load();
+      if (queued >= static_cast<std::int64_t>(app_.options().ws_queue_frames)) {
+        ++dropped_;
+        return false;
+      }
+    }
+    ++queued_;
+    net::post(ws_.get_executor(), [self = shared_from_this(), message, binary] { self->on_send(message, binary); });
+    return true;
+  }
+
+  void finish() override {
+    net::post(ws_.get_executor(), [self = shared_from_this()] {
+      self->finishing_ = true;
+      if (self->queue_.empty()) self->close();
+    });
+  }
+
+ private:
+  void on_accept(beast::error_code ec) {
+    if (ec) return;
+    auto hello = app_.sessions().add_viewer(*session_, weak_from_this());
+    on_send(std::make_shared<const std::string>(hello.dump()), false);
+    ++queued_;
+    do_read();
+  }
+
+  void do_read() {
+    ws_.async_read(buffer_, beast::bind_front_handler(&WebSocketSession::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    if (ec) return;   // closed, timed out or too large: the session goes on without this viewer
+    // Viewers only watch; control goes through the REST API. Messages are read and ignored
+    // (a "ping" text is answered) so that the close handshake and keep-alives work.
+    if (ws_.got_text() && beast::buffers_to_string(buffer_.data()) == "ping") {
+      ++queued_;
+      on_send(std::make_shared<const std::string>("{\"type\":\"pong\"}"), false);
+    }
+    buffer_.consume(buffer_.size());
+    do_read();
+  }
+
+  void on_send(std::shared_ptr<const std::string> message, bool binary) {
+    if (closed_) {
+      --queued_;
+      return;
+    }
+    if (binary && dropped_reported_ != dropped_.load()) {
+      // patch this viewer's dropped-frame count into the header (bytes 20..23)
+      auto copy = std::make_shared<std::string>(*message);
+      const auto d = static_cast<std::uint32_t>(dropped_.load());
+      std::memcpy(copy->data() + 20, &d, 4);
+      dropped_reported_ = d;
+      message = copy;
+    }
+    queue_.push_back({std::move(message), binary});
+    if (queue_.size() > 1) return;
+    do_write();
+  }
+
+  void do_write() {
+    ws_.binary(queue_.front().binary);
+    ws_.async_write(net::buffer(*queue_.front().data),
+                    beast::bind_front_handler(&WebSocketSession::on_write, shared_from_this()));
+  }
+
+  void on_write(beast::error_code ec, std::size_t) {
+    if (ec) {
+      closed_ = true;
+      queued_ -= static_cast<std::int64_t>(queue_.size());
+      queue_.clear();
+      return;
+    }
+    queue_.pop_front();
+    --queued_;
+    if (!queue_.empty()) do_write();
+    else if (finishing_) close();
+  }
+
+  void close() {
+    if (closed_) return;
+    closed_ = true;
+    ws_.async_close(websocket::close_code::normal, [self = shared_from_this()](beast::error_code) {});
+  }
+
+  struct Item {
+    std::shared_ptr<const std::string> data;
+    bool binary;
+  };
+  websocket::stream<beast::tcp_stream> ws_;
+  App& app_;
+  std::shared_ptr<LabSession> session_;
+  beast::flat_buffer buffer_;
+  std::deque<Item> queue_;
+  std::atomic<std::int64_t> queued_{0};
+  std::atomic<std::int64_t> dropped_{0};
+  std::int64_t dropped_reported_ = 0;
+  bool finishing_ = false;
+  bool closed_ = false;
+};
+
+// ---------------------------------------------------------------- HTTP session
+class HttpSession : public std::enable_shared_from_this<HttpSession> {
+ public:
+  HttpSession(tcp::socket&& socket, App& app) : stream_(std::move(socket)), app_(app) {
+    beast::error_code ec;
+    auto ep = stream_.socket().remote_endpoint(ec);
+    client_ = ec ? "unknown" : ep.address().to_string();
+  }
+
+  void run() {
+    net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
+  }
+
+ private:
+  void do_read() {
+    parser_.emplace();
+    parser_->body_limit(static_cast<std::uint64_t>(app_.options().max_body_bytes));
+    parser_->header_limit(16 * 1024);
+    stream_.expires_after(std::chrono::seconds(30));
+    http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    if (ec == http::error::end_of_stream) return do_close();
+    if (ec == http::error::body_limit) {
+      Request req = parser_->release();
+      Response res{http::status::payload_too_large, req.version()};
+      res.set(http::field::content_type, "application/json");
+      res.body() = "{\"error\":\"request body larger than " + std::to_string(app_.options().max_body_bytes) +
+                   " bytes (max_body_bytes)\",\"status\":413}";
+      res.keep_alive(false);
+      res.prepare_payload();
+      app_.metrics().observe_request(std::string(req.method_string()), "body-limit", 413, 0.0);
+      return send(std::move(res));
+    }
+    if (ec) return;   // timeout, reset, malformed HTTP: drop the connection
+    Request req = parser_->release();
+    if (websocket::is_upgrade(req)) {
+      Response refusal;
+      auto session = app_.authorize_stream(req, &refusal);
+      if (!session) {
+        refusal.keep_alive(false);
+        app_.metrics().observe_request("GET", "/api/sessions/{id}/stream", static_cast<int>(refusal.result_int()), 0.0);
+        return send(std::move(refusal));
+      }
+      stream_.expires_never();
+      std::make_shared<WebSocketSession>(stream_.release_socket(), app_, std::move(session))->run(std::move(req));
+      return;
+    }
+    send(app_.handle(req, RequestContext{client_}));
+  }
+
+  void send(Response res) {
+    auto sp = std::make_shared<Response>(std::move(res));
+    const bool close = !sp->keep_alive();
+    http::async_write(stream_, *sp, [self = shared_from_this(), sp, close](beast::error_code ec, std::size_t) {
+      if (ec) return;
+      if (close) return self->do_close();
+      self->do_read();
+    });
+  }
+
+  void do_close() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+  }
+
+  beast::tcp_stream stream_;
+  beast::flat_buffer buffer_;
+  App& app_;
+  std::string client_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+};
+
+// ---------------------------------------------------------------- listener
+class Listener : public std::enable_shared_from_this<Listener> {
+ public:
+  Listener(net::io_context& ioc, tcp::endpoint endpoint, App& app) : ioc_(ioc), acceptor_(net::make_strand(ioc)), app_(app) {
+    beast::error_code ec;
+    acceptor_.open(endpoint.protocol(), ec);
+    if (!ec) acceptor_.set_option(net::socket_base::reuse_address(true), ec);
+    if (!ec) acceptor_.bind(endpoint, ec);
+    if (!ec) acceptor_.listen(net::socket_base::max_listen_connections, ec);
+    if (ec)
+      throw std::runtime_error("cannot listen on " + endpoint.address().to_string() + ":" +
+                               std::to_string(endpoint.port()) + ": " + ec.message());
+  }
+  void run() { do_accept(); }
+  unsigned short port() const { return acceptor_.local_endpoint().port(); }
+  void close() {
+    net::post(acceptor_.get_executor(), [self = shared_from_this()] {
+      beast::error_code ec;
+      self->acceptor_.close(ec);
+    });
+  }
+
+ private:
+  void do_accept() {
+    acceptor_.async_accept(net::make_strand(ioc_), beast::bind_front_handler(&Listener::on_accept, shared_from_this()));
+  }
+  void on_accept(beast::error_code ec, tcp::socket socket) {
+    if (ec == net::error::operation_aborted) return;
+    if (!ec) std::make_shared<HttpSession>(std::move(socket), app_)->run();
+    if (acceptor_.is_open()) do_accept();
+  }
+  net::io_context& ioc_;
+  tcp::acceptor acceptor_;
+  App& app_;
+};
+
+}  // namespace
+
+struct LabServer::Impl {
+  ServerOptions options;
+  std::unique_ptr<Store> store;
+  ServerMetrics metrics;
+  std::unique_ptr<SessionManager> sessions;
+  std::unique_ptr<App> app;
+  net::io_context ioc;
+  std::shared_ptr<Listener> listener;
+  std::optional<net::signal_set> signals;
+};
+
+LabServer::LabServer(const ServerOptions& options, const std::function<void(const std::string&)>& log)
+    : impl_(std::make_unique<Impl>()) {
+  auto& m = *impl_;
+  m.options = options;
+  const std::filesystem::path db(options.database);
+  if (options.database != ":memory:" && db.has_parent_path()) std::filesystem::create_directories(db.parent_path());
+  m.store = open_sqlite_store(db, options.migrations);
+  const auto now = std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  if (int n = m.store->abort_running_runs("the server stopped while the run was live", now); n > 0)
+    log("marked " + std::to_string(n) + " run(s) left running by an earlier stop as aborted");
+  m.sessions = std::make_unique<SessionManager>(*m.store, options, m.metrics);
+  m.app = std::make_unique<App>(*m.store, *m.sessions, options, m.metrics);
+  for (const auto& line : m.app->create_demo_accounts()) log(line);
+  const auto address = net::ip::make_address(options.address);
+  m.listener = std::make_shared<Listener>(m.ioc, tcp::endpoint{address, static_cast<unsigned short>(options.port)}, *m.app);
+  m.listener->run();
+}
+
+LabServer::~LabServer() {
+  stop();
+  impl_->sessions->shutdown();
+}
+
+unsigned short LabServer::port() const { return impl_->listener->port(); }
+App& LabServer::app() { return *impl_->app; }
+Store& LabServer::store() { return *impl_->store; }
+
+void LabServer::run(bool handle_signals) {
+  auto& m = *impl_;
+  if (handle_signals) {
+    m.signals.emplace(m.ioc, SIGINT, SIGTERM);
+    m.signals->async_wait([this](beast::error_code, int) { stop(); });
+  }
+  std::vector<std::thread> threads;
+  for (int i = 1; i < m.options.threads; ++i) threads.emplace_back([&] { m.ioc.run(); });
+  m.ioc.run();
+  for (auto& t : threads) t.join();
+}
+
+void LabServer::stop() {
+  auto& m = *impl_;
+  if (m.listener) m.listener->close();
+  m.ioc.stop();
+}
+
+}  // namespace maglev::server

@@ -1,0 +1,485 @@
+// Real-time sessions: pacing, streaming and storage (see session_manager.h).
+#include "maglev/server/session_manager.h"
+
+#include "maglev/sim/simulated_rig.h"
+
+#include <sodium.h>
+
+#include <cmath>
+#include <cstring>
+
+#ifndef MAGLEV_VERSION
+#define MAGLEV_VERSION "0.0.0"
+#endif
+
+namespace maglev::server {
+
+using nlohmann::json;
+using clock_type = std::chrono::steady_clock;
+
+namespace {
+
+std::int64_t unix_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+std::string new_session_id() {
+  unsigned char b[12];
+  randombytes_buf(b, sizeof b);
+  char hex[2 * sizeof b + 1];
+  sodium_bin2hex(hex, sizeof hex, b, sizeof b);
+  return std::string(hex);
+}
+
+// Sample frame (docs/streaming.md), little-endian:
+//   u32 magic "MLF1" | u32 columns C | u64 first sample | u32 rows N | u32 frames dropped so far
+//   for this viewer (0 here, the viewer patches it) | N·C float64 row-major
+constexpr std::uint32_t kFrameMagic = 0x31464C4Du;   // "MLF1"
+constexpr size_t kFrameHeader = 24;
+
+template <class T>
+void put(std::string& out, size_t at, T v) {
+  std::memcpy(out.data() + at, &v, sizeof v);
+}
+
+}  // namespace
+
+const char* to_string(SessionState state) {
+  switch (state) {
+    case SessionState::created: return "created";
+    case SessionState::running: return "running";
+    case SessionState::paused: return "paused";
+    case SessionState::completed: return "completed";
+    case SessionState::stopped: return "stopped";
+    case SessionState::fault: return "fault";
+    case SessionState::aborted: return "aborted";
+  }
+  return "unknown";
+}
+
+json LabSession::status() {
+  std::lock_guard lock(mutex_);
+  const auto& loop = run_->loop();
+  const auto& doc = run_->experiment().document;
+  size_t live_viewers = 0;
+  for (const auto& w : viewers_)
+    if (!w.expired()) ++live_viewers;
+  json j = {{"id", id_},
+            {"run_id", run_id_},
+            {"state", to_string(state_)},
+            {"preset", doc["plant"]["preset"]},
+            {"controller_type", run_->current_controller().value("type", "")},
+            {"sample_time_s", loop.sample_time_s()},
+            {"samples_done", loop.samples_done()},
+            {"samples_total", loop.samples_total()},
+            {"t_s", static_cast<double>(loop.samples_done()) * loop.sample_time_s()},
+            {"late_ticks", late_ticks_},
+            {"viewers", live_viewers},
+            {"columns", columns_},
+            {"reference", run_->current_reference()},
+            {"controller", run_->current_controller()}};
+  if (ended()) j["reason"] = reason_;
+  return j;
+}
+
+SessionManager::SessionManager(Store& store, const ServerOptions& options, ServerMetrics& metrics)
+    : store_(store), options_(options), metrics_(metrics) {
+  init_crypto();
+  const size_t n = static_cast<size_t>(std::max(1, options_.scheduler_threads));
+  shards_.resize(n);
+  for (size_t i = 0; i < n; ++i) shard_mutex_.push_back(std::make_unique<std::mutex>());
+  writer_ = std::thread([this] { writer_loop(); });
+  for (size_t i = 0; i < n; ++i) schedulers_.emplace_back([this, i] { scheduler_loop(i); });
+}
+
+SessionManager::~SessionManager() { shutdown(); }
+
+void SessionManager::shutdown() {
+  if (stopping_.exchange(true)) return;
+  for (auto& t : schedulers_) t.join();
+  std::vector<std::shared_ptr<LabSession>> all;
+  {
+    std::lock_guard lock(sessions_mutex_);
+    for (auto& [id, s] : sessions_) all.push_back(s);
+  }
+  for (auto& s : all) {
+    std::lock_guard lock(s->mutex_);
+    if (!s->ended()) finish(*s, SessionState::stopped, "server shut down");
+  }
+  drain_store();
+  {
+    std::lock_guard lock(queue_mutex_);
+    writer_stop_ = true;
+  }
+  queue_cv_.notify_all();
+  writer_.join();
+}
+
+std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json& document, bool start_now) {
+  config::ParseOptions popts = sim::parse_options();
+  popts.max_duration_s = options_.max_session_s;
+  auto run = std::make_unique<LiveRun>(document, popts);   // throws ConfigError
+
+  auto s = std::shared_ptr<LabSession>(new LabSession());
+  {
+    std::lock_guard lock(sessions_mutex_);
+    std::int64_t mine = 0, live = 0;
+    for (auto& [id, other] : sessions_) {
+      std::lock_guard l2(other->mutex_);
+      if (other->ended()) continue;
+      ++live;
+      if (other->owner_id_ == owner.id) ++mine;
+    }
+    if (live >= options_.max_sessions_total)
+      throw SessionError(429, "the server runs its limit of " + std::to_string(options_.max_sessions_total) +
+                                  " sessions (max_sessions_total); try again later");
+    if (mine >= options_.max_sessions_per_user)
+      throw SessionError(429, "you already have " + std::to_string(mine) + " live sessions (max_sessions_per_user = " +
+                                  std::to_string(options_.max_sessions_per_user) + "); stop one first");
+    do s->id_ = new_session_id();
+    while (sessions_.count(s->id_));
+    s->owner_id_ = owner.id;
+    s->run_ = std::move(run);
+    const auto& tr = s->run_->loop().trace();
+    for (const auto& c : tr.column_names()) s->columns_.push_back(c);
+    for (size_t c = 0; c < s->columns_.size(); ++c)
+      if (s->columns_[c] == "saturated") s->saturated_col_ = static_cast<int>(c);
+    const auto& ex = s->run_->experiment();
+    RunStart rs;
+    rs.owner_id = owner.id;
+    rs.document = ex.document;
+    rs.preset = ex.plant.preset;
+    rs.controller_type = ex.document["controller"].value("type", "");
+    rs.rig = "sim:" + ex.plant.preset;
+    rs.sample_time_s = ex.sample_time_s;
+    rs.samples_planned = s->run_->loop().samples_total();
+    rs.columns = s->columns_;
+    rs.started_at_ms = unix_ms();
+    rs.software_version = MAGLEV_VERSION;
+    s->run_id_ = store_.create_run(rs);
+    s->last_action_ = clock_type::now();
+    sessions_[s->id_] = s;
+    ++metrics_.sessions_live;
+    ++metrics_.sessions_started;
+  }
+  {
+    const size_t shard = next_shard_++ % shards_.size();
+    std::lock_guard lock(*shard_mutex_[shard]);
+    shards_[shard].push_back(s);
+  }
+  if (start_now) start(*s);
+  return s;
+}
+
+std::shared_ptr<LabSession> SessionManager::find(const std::string& id) {
+  std::lock_guard lock(sessions_mutex_);
+  auto it = sessions_.find(id);
+  return it == sessions_.end() ? nullptr : it->second;
+}
+
+std::vector<std::shared_ptr<LabSession>> SessionManager::list(std::optional<std::int64_t> owner_id) {
+  std::lock_guard lock(sessions_mutex_);
+  std::vector<std::shared_ptr<LabSession>> out;
+  for (auto& [id, s] : sessions_)
+    if (!owner_id || s->owner_id_ == *owner_id) out.push_back(s);
+  return out;
+}
+
+void SessionManager::start(LabSession& s) {
+  std::lock_guard lock(s.mutex_);
+  if (s.state_ != SessionState::created)
+    throw SessionError(409, std::string("session is ") + to_string(s.state_) + "; only a created session can start");
+  const auto now = clock_type::now();
+  s.state_ = SessionState::running;
+  s.t0_ = now;
+  s.next_frame_ = now;
+  s.next_flush_ = now + std::chrono::seconds(1);
+  s.last_action_ = now;
+  add_event(s, {{"event", "started"}, {"sample", 0}});
+}
+
+void SessionManager::pause(LabSession& s) {
+  std::lock_guard lock(s.mutex_);
+  if (s.state_ != SessionState::running)
+    throw SessionError(409, std::string("session is ") + to_string(s.state_) + "; only a running session can pause");
+  const auto now = clock_type::now();
+  advance(s, now);   // every sample due before the pause is taken
+  if (s.ended()) return;
+  s.state_ = SessionState::paused;
+  s.paused_at_ = now;
+  s.last_action_ = now;
+  add_event(s, {{"event", "paused"}, {"sample", s.run_->loop().samples_done()}});
+  send_frame(s, now);
+}
+
+void SessionManager::resume(LabSession& s) {
+  std::lock_guard lock(s.mutex_);
+  if (s.state_ != SessionState::paused)
+    throw SessionError(409, std::string("session is ") + to_string(s.state_) + "; only a paused session can resume");
+  const auto now = clock_type::now();
+  s.t0_ += now - s.paused_at_;
+  s.state_ = SessionState::running;
+  s.last_action_ = now;
+  add_event(s, {{"event", "resumed"}, {"sample", s.run_->loop().samples_done()}});
+}
+
+void SessionManager::stop(LabSession& s, const std::string& reason) {
+  std::lock_guard lock(s.mutex_);
+  if (s.ended())
+    throw SessionError(409, std::string("session has already ended (") + to_string(s.state_) + ")");
+  if (s.state_ == SessionState::running) advance(s, clock_type::now());
+  if (!s.ended()) finish(s, SessionState::stopped, reason);
+}
+
+json SessionManager::change(LabSession& s, const json& change) {
+  std::lock_guard lock(s.mutex_);
+  if (s.ended())
+    throw SessionError(409, std::string("session has ended (") + to_string(s.state_) + "); nothing to change");
+  const auto now = clock_type::now();
+  if (s.state_ == SessionState::running) advance(s, now);   // the change lands at the current sample
+  if (s.ended()) throw SessionError(409, "session ended before the change");
+  json recorded = s.run_->apply_change(change);   // throws ConfigError, nothing changed
+  const long sample = s.run_->loop().samples_done();
+  RunChange rc{sample, unix_ms(), recorded};
+  const auto run_id = s.run_id_;
+  enqueue([run_id, rc](Store& st) { st.add_change(run_id, rc); });
+  s.last_action_ = now;
+  json event = {{"event", "changed"}, {"sample", sample}, {"change", recorded}};
+  add_event(s, event);
+  recorded["sample"] = sample;
+  return recorded;
+}
+
+json SessionManager::add_viewer(LabSession& s, std::weak_ptr<Viewer> viewer) {
+  std::lock_guard lock(s.mutex_);
+  s.viewers_.push_back(std::move(viewer));
+  ++metrics_.viewers;
+  const auto& loop = s.run_->loop();
+  return {{"type", "hello"},
+          {"session", s.id_},
+          {"run_id", s.run_id_},
+          {"state", to_string(s.state_)},
+          {"columns", s.columns_},
+          {"sample_time_s", loop.sample_time_s()},
+          {"samples_total", loop.samples_total()},
+          {"next_sample", s.frame_from_},
+          {"output_min", loop.controller().output_min()},
+          {"output_max", loop.controller().output_max()},
+          {"frame_format", "MLF1"}};
+}
+
+void SessionManager::scheduler_loop(size_t index) {
+  auto next = clock_type::now();
+  const auto tick = std::chrono::milliseconds(1);
+  std::vector<std::shared_ptr<LabSession>> local;
+  while (!stopping_) {
+    next += tick;
+    std::this_thread::sleep_until(next);
+    auto now = clock_type::now();
+    if (now - next > 50 * tick) next = now;   // after a long stall, do not spin to catch up ticks
+    {
+      std::lock_guard lock(*shard_mutex_[index]);
+      local = shards_[index];
+    }
+    for (auto& s : local) {
+      std::lock_guard lock(s->mutex_);
+      now = clock_type::now();
+      if (s->state_ == SessionState::running) {
+        advance(*s, now);
+      } else if ((s->state_ == SessionState::created || s->state_ == SessionState::paused) &&
+                 now - s->last_action_ > std::chrono::duration<double>(options_.idle_timeout_s)) {
+        finish(*s, SessionState::stopped, "idle for more than " + std::to_string(options_.idle_timeout_s) + " s");
+      }
+    }
+    // forget ended sessions a minute after their end (their runs stay in the store)
+    std::lock_guard lock(*shard_mutex_[index]);
+    auto& shard = shards_[index];
+    for (size_t i = 0; i < shard.size();) {
+      bool drop = false;
+      {
+        std::lock_guard l2(shard[i]->mutex_);
+        drop = shard[i]->ended() && now - shard[i]->ended_at_ > std::chrono::seconds(60);
+      }
+      if (drop) {
+        {
+          std::lock_guard l3(sessions_mutex_);
+          sessions_.erase(shard[i]->id_);
+        }
+        shard[i] = shard.back();
+        shard.pop_back();
+      } else {
+        ++i;
+      }
+    }
+  }
+}
+
+void SessionManager::advance(LabSession& s, clock_type::time_point now) {
+  auto& loop = s.run_->loop();
+  const double Ts = loop.sample_time_s();
+  const double elapsed = std::chrono::duration<double>(now - s.t0_).count();
+  long due = static_cast<long>(std::floor(elapsed / Ts)) + 1;   // samples 0..due-1 are due
+  if (due > loop.samples_total()) due = loop.samples_total();
+  const long before = loop.samples_done();
+  if (due > before) {
+    const double lateness = elapsed - static_cast<double>(before) * Ts;
+    if (lateness > std::max(Ts, 1e-3) + Ts) {
+      ++s.late_ticks_;
+      ++metrics_.late_ticks;
+    }
+  }
+  const auto& rig = s.run_->rig();
+  while (loop.samples_done() < due) {
+    loop.step();
+    const long k = loop.samples_done() - 1;
+    const long contacts = rig.events().contact_events;
+    if (contacts != s.contacts_seen_) {
+      s.contacts_seen_ = contacts;
+      add_event(s, {{"event", "contact"}, {"sample", k}, {"contact_events", contacts}});
+    }
+    if (s.saturated_col_ >= 0) {
+      const bool sat = loop.trace().column(static_cast<size_t>(s.saturated_col_))[static_cast<size_t>(k)] != 0.0;
+      if (sat && !s.saturated_) add_event(s, {{"event", "saturation"}, {"sample", k}});
+      s.saturated_ = sat;
+    }
+  }
+  metrics_.samples += loop.samples_done() - before;
+  if (loop.samples_done() >= loop.samples_total()) {
+    finish(s, SessionState::completed, "");
+    return;
+  }
+  if (now >= s.next_frame_) send_frame(s, now);
+  if (now >= s.next_flush_) {
+    flush(s);
+    s.next_flush_ = now + std::chrono::seconds(1);
+  }
+}
+
+void SessionManager::add_event(LabSession& s, json event) {
+  const auto& loop = s.run_->loop();
+  event["t_s"] = static_cast<double>(event.value("sample", 0L)) * loop.sample_time_s();
+  if (s.pending_events_.size() < 1000) s.pending_events_.push_back(std::move(event));
+}
+
+void SessionManager::send_frame(LabSession& s, clock_type::time_point now) {
+  const auto period = std::chrono::duration_cast<clock_type::duration>(
+      std::chrono::duration<double>(1.0 / options_.frame_rate_hz));
+  s.next_frame_ = now + period;
+  if (!s.pending_events_.empty()) {
+    json msg = {{"type", "events"}, {"events", s.pending_events_}};
+    s.pending_events_ = json::array();
+    broadcast(s, std::make_shared<const std::string>(msg.dump()), false);
+  }
+  const auto& trace = s.run_->loop().trace();
+  const long from = s.frame_from_, to = s.run_->loop().samples_done();
+  if (to <= from) return;
+  const size_t cols = trace.columns();
+  auto frame = std::make_shared<std::string>(kFrameHeader + static_cast<size_t>(to - from) * cols * 8, '\0');
+  put<std::uint32_t>(*frame, 0, kFrameMagic);
+  put<std::uint32_t>(*frame, 4, static_cast<std::uint32_t>(cols));
+  put<std::uint64_t>(*frame, 8, static_cast<std::uint64_t>(from));
+  put<std::uint32_t>(*frame, 16, static_cast<std::uint32_t>(to - from));
+  char* out = frame->data() + kFrameHeader;
+  for (long r = from; r < to; ++r)
+    for (size_t c = 0; c < cols; ++c) {
+      const double v = trace.column(c)[static_cast<size_t>(r)];
+      std::memcpy(out, &v, 8);
+      out += 8;
+    }
+  s.frame_from_ = to;
+  broadcast(s, std::move(frame), true);
+}
+
+void SessionManager::broadcast(LabSession& s, std::shared_ptr<const std::string> message, bool binary) {
+  for (size_t i = 0; i < s.viewers_.size();) {
+    if (auto v = s.viewers_[i].lock()) {
+      if (binary) {
+        if (v->send(message, true)) ++metrics_.frames_sent;
+        else ++metrics_.frames_dropped;
+      } else {
+        v->send(message, false);
+      }
+      ++i;
+    } else {
+      s.viewers_[i] = s.viewers_.back();
+      s.viewers_.pop_back();
+      --metrics_.viewers;
+    }
+  }
+}
+
+void SessionManager::flush(LabSession& s) {
+  const long to = s.run_->loop().samples_done();
+  if (to > s.flushed_to_) {
+    auto chunk = std::make_shared<TraceChunk>(trace_chunk(s.run_->loop().trace(), s.flushed_to_, to - s.flushed_to_));
+    s.flushed_to_ = to;
+    const auto run_id = s.run_id_;
+    const auto late = s.late_ticks_;
+    enqueue([run_id, chunk, to, late](Store& st) {
+      st.append_trace_chunk(run_id, *chunk);
+      st.update_progress(run_id, to, late);
+    });
+  }
+}
+
+void SessionManager::finish(LabSession& s, SessionState state, const std::string& reason) {
+  const auto now = clock_type::now();
+  s.state_ = state;
+  s.reason_ = reason;
+  s.ended_at_ = now;
+  --metrics_.sessions_live;
+  flush(s);
+  const auto& loop = s.run_->loop();
+  json metrics = nullptr;
+  if (loop.samples_done() >= 2) metrics = config::metrics_to_json(loop.metrics(s.run_->experiment().metrics_options));
+  RunFinish f{to_string(state), reason, metrics, loop.samples_done(), s.late_ticks_, unix_ms()};
+  const auto run_id = s.run_id_;
+  enqueue([run_id, f](Store& st) { st.finish_run(run_id, f); });
+  add_event(s, {{"event", "stopped"},
+                {"sample", loop.samples_done()},
+                {"outcome", to_string(state)},
+                {"reason", reason},
+                {"metrics", metrics}});
+  send_frame(s, now);
+  for (auto& w : s.viewers_)
+    if (auto v = w.lock()) v->finish();
+}
+
+void SessionManager::enqueue(std::function<void(Store&)> job) {
+  {
+    std::lock_guard lock(queue_mutex_);
+    queue_.push_back(std::move(job));
+    ++metrics_.store_queue;
+  }
+  queue_cv_.notify_one();
+}
+
+void SessionManager::drain_store() {
+  std::unique_lock lock(queue_mutex_);
+  drained_cv_.wait(lock, [&] { return queue_.empty() && !writer_busy_; });
+}
+
+void SessionManager::writer_loop() {
+  std::unique_lock lock(queue_mutex_);
+  for (;;) {
+    queue_cv_.wait(lock, [&] { return writer_stop_ || !queue_.empty(); });
+    if (queue_.empty() && writer_stop_) return;
+    auto job = std::move(queue_.front());
+    queue_.pop_front();
+    --metrics_.store_queue;
+    writer_busy_ = true;
+    lock.unlock();
+    try {
+      job(store_);
+    } catch (const std::exception& e) {
+      ++metrics_.store_errors;
+      std::fprintf(stderr, "maglev-lab: storage error: %s\n", e.what());
+    }
+    lock.lock();
+    writer_busy_ = false;
+    if (queue_.empty()) drained_cv_.notify_all();
+  }
+}
+
+}  // namespace maglev::server

@@ -1,0 +1,235 @@
+// Faults: the real maglev-lab binary is killed with SIGKILL while 20 sessions run. After a
+// restart the database passes PRAGMA integrity_check, every completed run is intact, and the
+// interrupted runs are marked aborted with at most the last second of samples missing.
+// Also: the first start creates the demo accounts and prints their passwords once.
+#include "lab_client.h"
+
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <fcntl.h>
+#include <fstream>
+#include <poll.h>
+#include <regex>
+#include <sys/wait.h>
+
+using namespace lab_test;
+
+namespace {
+
+// The server as a child process; its stdout is read line by line.
+class ServerProcess {
+ public:
+  ServerProcess(const std::string& db, const std::string& dir) {
+    int fds[2];
+    if (pipe(fds) != 0) throw std::runtime_error("pipe");
+    pid_ = fork();
+    if (pid_ == 0) {
+      dup2(fds[1], 1);
+      close(fds[0]);
+      close(fds[1]);
+      const std::string mig = migrations_dir();
+      const std::string web = dir + "/web";
+      execl(MAGLEV_LAB_BIN, MAGLEV_LAB_BIN, "serve", "--port", "0", "--database", db.c_str(), "--migrations",
+            mig.c_str(), "--web-root", web.c_str(), "--password-cost", "minimal", "--max-sessions-per-user", "100",
+            static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    close(fds[1]);
+    out_ = fds[0];
+    fcntl(out_, F_SETFL, O_NONBLOCK);
+    const std::regex serving("serving http://127\\.0\\.0\\.1:([0-9]+)");
+    std::string line;
+    while (read_line(line, 20.0)) {
+      lines.push_back(line);
+      std::smatch m;
+      if (std::regex_search(line, m, serving)) {
+        port = static_cast<unsigned short>(std::stoi(m[1]));
+        break;
+      }
+    }
+  }
+  ~ServerProcess() {
+    if (pid_ > 0) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+    close(out_);
+  }
+  void kill_hard() {
+    kill(pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+  }
+  int terminate() {
+    kill(pid_, SIGTERM);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+    return status;
+  }
+  bool read_line(std::string& line, double timeout_s) {
+    line.clear();
+    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<long>(timeout_s * 1000));
+    for (;;) {
+      if (auto nl = buffer_.find('\n'); nl != std::string::npos) {
+        line = buffer_.substr(0, nl);
+        buffer_.erase(0, nl + 1);
+        return true;
+      }
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now()).count();
+      if (left <= 0) return false;
+      pollfd p{out_, POLLIN, 0};
+      if (poll(&p, 1, static_cast<int>(left)) <= 0) return false;
+      char buf[4096];
+      const auto n = read(out_, buf, sizeof buf);
+      if (n <= 0) return false;
+      buffer_.append(buf, static_cast<size_t>(n));
+    }
+  }
+  unsigned short port = 0;
+  std::vector<std::string> lines;
+
+ private:
+  pid_t pid_ = -1;
+  int out_ = -1;
+  std::string buffer_;
+};
+
+json document(double duration_s) {
+  std::ifstream in(std::string(MAGLEV_SOURCE_DIR) + "/examples/quanser_cori_steps.json");
+  json doc = json::parse(in);
+  doc["duration_s"] = duration_s;
+  return doc;
+}
+
+}  // namespace
+
+TEST(Crash, SigkillWhileTwentySessionsRunLosesAtMostTheLastSecond) {
+  char tmpl[] = "/tmp/maglev-crash-test-XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  const std::string db = dir + "/data/lab.sqlite";   // the folder does not exist yet
+
+  std::map<std::string, std::string> passwords;
+  std::vector<long> completed_runs, interrupted_runs;
+  std::map<long, long> samples_seen;   // run id → samples_done read just before the kill
+  {
+    ServerProcess first(db, dir);
+    ASSERT_NE(first.port, 0) << "the server did not start";
+    const std::regex demo("demo (instructor|student): user '([a-z]+)', password '([A-Za-z0-9]+)'");
+    for (const auto& l : first.lines) {
+      std::smatch m;
+      if (std::regex_search(l, m, demo)) passwords[m[2]] = m[3];
+    }
+    ASSERT_EQ(passwords.size(), 2u) << "the demo accounts were not printed";
+    HttpClient c(first.port);
+    ASSERT_EQ(c.login("student", passwords["student"]).status, 200);
+
+    // five short runs that complete before the crash
+    std::vector<std::string> short_ids;
+    for (int i = 0; i < 5; ++i) {
+      auto r = c.post("/api/sessions", json{{"experiment", document(0.5)}, {"start", true}});
+      ASSERT_EQ(r.status, 201) << r.body;
+      short_ids.push_back(r.js()["id"]);
+      completed_runs.push_back(r.js()["run_id"]);
+    }
+    // twenty long ones that the crash interrupts
+    std::vector<std::string> long_ids;
+    for (int i = 0; i < 20; ++i) {
+      auto r = c.post("/api/sessions", json{{"experiment", document(60.0)}, {"start", true}});
+      ASSERT_EQ(r.status, 201) << r.body;
+      long_ids.push_back(r.js()["id"]);
+      interrupted_runs.push_back(r.js()["run_id"]);
+    }
+    // wait until the short runs are stored as completed
+    for (int tries = 0; tries < 200; ++tries) {
+      auto list = c.get("/api/runs?outcome=completed").js();
+      if (list["total"] == 5) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(25));
+    }
+    ASSERT_EQ(c.get("/api/runs?outcome=completed").js()["total"], 5);
+    std::this_thread::sleep_for(std::chrono::milliseconds(2500));
+    for (size_t i = 0; i < long_ids.size(); ++i)
+      samples_seen[interrupted_runs[i]] = c.get("/api/sessions/" + long_ids[i]).js()["samples_done"];
+    first.kill_hard();
+  }
+
+  ServerProcess second(db, dir);
+  ASSERT_NE(second.port, 0) << "the server did not restart";
+  bool reported = false, reprinted = false;
+  for (const auto& l : second.lines) {
+    reported = reported || l.find("marked 20 run(s)") != std::string::npos;
+    reprinted = reprinted || l.find("password") != std::string::npos;
+  }
+  EXPECT_TRUE(reported);
+  EXPECT_FALSE(reprinted) << "demo passwords are printed only on the first start";
+
+  HttpClient c(second.port);
+  ASSERT_EQ(c.login("instructor", passwords["instructor"]).status, 200);
+  for (long id : completed_runs) {
+    auto run = c.get("/api/runs/" + std::to_string(id)).js();
+    EXPECT_EQ(run["outcome"], "completed");
+    EXPECT_EQ(run["samples_done"], 500);
+    auto csv = c.get("/api/runs/" + std::to_string(id) + "/trace.csv").body;
+    EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 501);
+    auto rep = c.post("/api/runs/" + std::to_string(id) + "/replay").js();
+    EXPECT_TRUE(rep["matches"].get<bool>()) << rep.dump();
+  }
+  for (long id : interrupted_runs) {
+    auto run = c.get("/api/runs/" + std::to_string(id)).js();
+    EXPECT_EQ(run["outcome"], "aborted");
+    const long stored = run["samples_done"];
+    EXPECT_GE(stored, samples_seen[id] - 1000) << "run " << id << " lost more than a second";
+    EXPECT_LE(stored, samples_seen[id] + 2000);
+    auto tj = c.get("/api/runs/" + std::to_string(id) + "/trace.json").js();
+    EXPECT_EQ(tj["rows"], stored);   // the samples it reports are the samples it has
+  }
+  EXPECT_EQ(second.terminate(), 0);
+
+  auto store = maglev::server::open_sqlite_store(db, migrations_dir());
+  EXPECT_EQ(store->integrity_check(), "ok");
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
+}
+
+// The administrator's account commands on the binary.
+TEST(UsersCommand, CreateListResetPassword) {
+  char tmpl[] = "/tmp/maglev-users-test-XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  const std::string base = std::string(MAGLEV_LAB_BIN) + " users --database " + dir + "/lab.sqlite --migrations " +
+                           migrations_dir() + " --password-cost minimal ";
+  auto run = [](const std::string& cmd, int* status) {
+    std::string out;
+    FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+    char buf[512];
+    while (p && fgets(buf, sizeof buf, p)) out += buf;
+    *status = p ? pclose(p) : -1;
+    return out;
+  };
+  int st = 0;
+  auto out = run(base + "create alice student", &st);
+  EXPECT_EQ(st, 0) << out;
+  EXPECT_NE(out.find("created student 'alice' with password '"), std::string::npos) << out;
+  out = run("MAGLEV_PASSWORD=prof-password-1 " + base + "create prof instructor", &st);
+  EXPECT_EQ(st, 0) << out;
+  out = run(base + "create alice student", &st);
+  EXPECT_NE(st, 0);
+  EXPECT_NE(out.find("exists already"), std::string::npos) << out;
+  out = run(base + "create bob wizard", &st);
+  EXPECT_NE(out.find("role 'wizard' must be student, instructor or admin"), std::string::npos) << out;
+  out = run(base + "create 'bad name' student", &st);
+  EXPECT_NE(out.find("may contain only"), std::string::npos) << out;
+  out = run(base + "list", &st);
+  EXPECT_EQ(st, 0);
+  EXPECT_NE(out.find("alice\tstudent"), std::string::npos) << out;
+  EXPECT_NE(out.find("prof\tinstructor"), std::string::npos) << out;
+  out = run("MAGLEV_PASSWORD=new-password-2 " + base + "reset-password alice", &st);
+  EXPECT_EQ(st, 0) << out;
+  auto store = maglev::server::open_sqlite_store(dir + "/lab.sqlite", migrations_dir());
+  EXPECT_TRUE(maglev::server::verify_password(store->find_user("alice")->password_hash, "new-password-2"));
+  EXPECT_TRUE(maglev::server::verify_password(store->find_user("prof")->password_hash, "prof-password-1"));
+  out = run(base + "reset-password nobody", &st);
+  EXPECT_NE(out.find("no user 'nobody'"), std::string::npos) << out;
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
+}

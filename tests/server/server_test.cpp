@@ -1,0 +1,483 @@
+// The lab server over loopback, driven by real HTTP and WebSocket clients: sign in, run a 3 s
+// experiment of each preset while a viewer watches, change the setpoint mid-run, fetch the
+// stored run, its CSV and a bit-for-bit replay; bad input; access rules; the OpenAPI document.
+#include "lab_client.h"
+
+#include "maglev/server/api.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <set>
+#include <sstream>
+
+using namespace lab_test;
+using maglev::server::Role;
+
+namespace {
+
+json read_example(const std::string& name) {
+  std::ifstream in(std::string(MAGLEV_SOURCE_DIR) + "/examples/" + name);
+  return json::parse(in);
+}
+
+// The papers' experiments, cut to 3 s.
+json three_seconds(const std::string& example) {
+  json doc = read_example(example);
+  doc["duration_s"] = 3.0;
+  return doc;
+}
+
+class ServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    server = std::make_unique<RunningServer>();
+    server->add_user("ana", Role::student, "ana-password");
+    server->add_user("ben", Role::student, "ben-password");
+    server->add_user("prof", Role::instructor, "prof-password");
+    server->add_user("root", Role::admin, "root-password");
+  }
+  HttpClient client(const std::string& user = "", const std::string& password = "") {
+    HttpClient c(server->port());
+    if (!user.empty()) {
+      EXPECT_EQ(c.login(user, password).status, 200);
+    }
+    return c;
+  }
+  std::unique_ptr<RunningServer> server;
+};
+
+}  // namespace
+
+TEST_F(ServerTest, SignInOutAndMe) {
+  HttpClient c(server->port());
+  EXPECT_EQ(c.get("/api/me").status, 401);
+  auto bad = c.login("ana", "wrong-password");
+  EXPECT_EQ(bad.status, 401);
+  EXPECT_NE(bad.body.find("user name or password is wrong"), std::string::npos);
+  auto ok = c.login("ana", "ana-password");
+  ASSERT_EQ(ok.status, 200);
+  const auto cookie_header = ok.headers["Set-Cookie"];
+  EXPECT_NE(cookie_header.find("HttpOnly"), std::string::npos);
+  EXPECT_NE(cookie_header.find("SameSite=Strict"), std::string::npos);
+  EXPECT_EQ(c.get("/api/me").js()["username"], "ana");
+  EXPECT_EQ(c.post("/api/logout").status, 200);
+  EXPECT_EQ(c.get("/api/me").status, 401);   // the token was revoked, not just forgotten
+
+  // Bearer tokens for scripts
+  HttpClient script(server->port());
+  auto t = script.post("/api/tokens", json{{"username", "prof"}, {"password", "prof-password"}});
+  ASSERT_EQ(t.status, 201);
+  script.bearer = t.js()["token"];
+  EXPECT_EQ(script.get("/api/me").js()["role"], "instructor");
+  script.bearer = "not-a-token";
+  EXPECT_EQ(script.get("/api/me").status, 401);
+}
+
+TEST_F(ServerTest, EachPresetRunsLiveStreamsEverySampleAndIsStored) {
+  struct Case {
+    std::string example;
+    double new_setpoint_m;
+  };
+  const std::vector<Case> cases = {{"cauca_pd_table4.json", 0.006},
+                                   {"ecp_fl.json", 0.015},
+                                   {"quanser_cori_steps.json", 0.0095}};
+  HttpClient c = client("ana", "ana-password");
+  std::vector<std::string> ids;
+  std::vector<std::unique_ptr<Viewer>> viewers;
+  for (const auto& k : cases) {
+    auto r = c.post("/api/sessions", three_seconds(k.example));
+    ASSERT_EQ(r.status, 201) << r.body;
+    ids.push_back(r.js()["id"]);
+    EXPECT_EQ(r.js()["state"], "created");
+    viewers.push_back(std::make_unique<Viewer>(server->port(), ids.back(), c.cookie));
+    ASSERT_FALSE(viewers.back()->handshake_error()) << viewers.back()->handshake_error().message();
+  }
+  std::vector<std::thread> readers;
+  for (auto& v : viewers) readers.emplace_back([&v] { v->read_all(20.0); });
+  for (const auto& id : ids) ASSERT_EQ(c.post("/api/sessions/" + id + "/start").status, 200);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  std::vector<long> change_samples;
+  for (size_t i = 0; i < cases.size(); ++i) {
+    auto r = c.post("/api/sessions/" + ids[i] + "/changes",
+                    json{{"reference", {{"type", "constant"}, {"value_m", cases[i].new_setpoint_m}}}});
+    ASSERT_EQ(r.status, 200) << r.body;
+    change_samples.push_back(r.js()["sample"]);
+    EXPECT_GT(change_samples.back(), 1000);
+    EXPECT_LT(change_samples.back(), 2900);
+  }
+  for (auto& t : readers) t.join();
+
+  for (size_t i = 0; i < cases.size(); ++i) {
+    SCOPED_TRACE(cases[i].example);
+    const Viewer& v = *viewers[i];
+    // every sample exactly once, in order
+    std::uint64_t next = 0;
+    for (auto [first, rows] : v.frames) {
+      EXPECT_EQ(first, next);
+      next = first + rows;
+    }
+    EXPECT_EQ(next, 3000u);
+    EXPECT_EQ(v.dropped_reported, 0u);
+    ASSERT_EQ(v.hello["columns"].size(), v.columns);
+    bool saw_change = false, saw_stop = false;
+    for (const auto& e : v.events) {
+      if (e["event"] == "changed") saw_change = e["sample"] == change_samples[i];
+      if (e["event"] == "stopped") saw_stop = e["outcome"] == "completed";
+    }
+    EXPECT_TRUE(saw_change);
+    EXPECT_TRUE(saw_stop);
+
+    // the stored run
+    auto st = c.get("/api/sessions/" + ids[i]).js();
+    EXPECT_EQ(st["state"], "completed");
+    const auto run_id = st["run_id"].get<long>();
+    // the writer thread finishes the run shortly after the session ends
+    json run;
+    for (int tries = 0; tries < 100; ++tries) {
+      run = c.get("/api/runs/" + std::to_string(run_id)).js();
+      if (run["outcome"] != "running") break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    EXPECT_EQ(run["outcome"], "completed");
+    EXPECT_EQ(run["samples_done"], 3000);
+    EXPECT_EQ(run["owner"], "ana");
+    EXPECT_EQ(run["software_version"], MAGLEV_VERSION_FOR_TESTS);
+    ASSERT_EQ(run["changes"].size(), 1u);
+    EXPECT_EQ(run["changes"][0]["sample"], change_samples[i]);
+    EXPECT_TRUE(run["metrics"].is_object());
+    EXPECT_TRUE(run["metrics"]["iae"].is_number());
+
+    // the CSV: header + 3000 rows; the reference column switches at the change sample
+    auto csv = c.get("/api/runs/" + std::to_string(run_id) + "/trace.csv");
+    ASSERT_EQ(csv.status, 200);
+    std::istringstream in(csv.body);
+    std::string line;
+    std::getline(in, line);
+    EXPECT_EQ(line.rfind("t_s,reference_m,gap_m", 0), 0u) << line;
+    long rows = 0;
+    std::vector<double> reference;
+    while (std::getline(in, line)) {
+      ++rows;
+      const auto c1 = line.find(','), c2 = line.find(',', c1 + 1);
+      reference.push_back(std::stod(line.substr(c1 + 1, c2 - c1 - 1)));
+    }
+    EXPECT_EQ(rows, 3000);
+    const auto k = static_cast<size_t>(change_samples[i]);
+    EXPECT_NE(reference[k - 1], cases[i].new_setpoint_m);
+    EXPECT_EQ(reference[k], cases[i].new_setpoint_m);
+    EXPECT_EQ(reference.back(), cases[i].new_setpoint_m);
+
+    // what the viewer received is the stored trace, bit for bit
+    auto tj = c.get("/api/runs/" + std::to_string(run_id) + "/trace.json").js();
+    ASSERT_EQ(tj["rows"], 3000);
+    const auto& gap = tj["data"]["gap_m"];
+    size_t gap_col = 0;
+    for (size_t col = 0; col < v.columns; ++col)
+      if (v.hello["columns"][col] == "gap_m") gap_col = col;
+    for (size_t r = 0; r < 3000; r += 250) EXPECT_EQ(gap[r].get<double>(), v.values[r * v.columns + gap_col]);
+
+    // the replay reproduces it bit for bit, the live change included
+    auto rep = c.post("/api/runs/" + std::to_string(run_id) + "/replay");
+    ASSERT_EQ(rep.status, 200) << rep.body;
+    EXPECT_TRUE(rep.js()["matches"].get<bool>()) << rep.body;
+  }
+  // history
+  auto list = c.get("/api/runs?sort=started_at&order=asc");
+  ASSERT_EQ(list.status, 200);
+  EXPECT_EQ(list.js()["total"], 3);
+}
+
+TEST_F(ServerTest, PauseResumeStopAndControllerChange) {
+  HttpClient c = client("ana", "ana-password");
+  json doc = three_seconds("cauca_pd_table4.json");
+  doc["duration_s"] = 20.0;
+  auto r = c.post("/api/sessions", json{{"experiment", doc}, {"start", true}});
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string id = r.js()["id"];
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  auto p = c.post("/api/sessions/" + id + "/pause");
+  ASSERT_EQ(p.status, 200);
+  const long at_pause = p.js()["samples_done"];
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(c.get("/api/sessions/" + id).js()["samples_done"], at_pause);   // paused means paused
+  EXPECT_EQ(c.post("/api/sessions/" + id + "/pause").status, 409);
+  ASSERT_EQ(c.post("/api/sessions/" + id + "/resume").status, 200);
+  const double kp = c.get("/api/sessions/" + id).js()["controller"]["parameters"]["Kp"];
+  auto ch = c.post("/api/sessions/" + id + "/changes", json{{"controller", {{"parameters", {{"Kp", 1.1 * kp}}}}}});
+  EXPECT_EQ(ch.status, 200) << ch.body;
+  EXPECT_EQ(ch.js()["controller"]["parameters"]["Kp"], 1.1 * kp);
+  auto bad = c.post("/api/sessions/" + id + "/changes", json{{"controller", {{"type", "lqr"}}}});
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_NE(bad.body.find("controller.type"), std::string::npos) << bad.body;
+  auto bad_ref = c.post("/api/sessions/" + id + "/changes", json{{"reference", {{"value_m", "high"}}}});
+  EXPECT_EQ(bad_ref.status, 400);
+  EXPECT_NE(bad_ref.body.find("reference.value_m"), std::string::npos) << bad_ref.body;
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  auto s = c.post("/api/sessions/" + id + "/stop");
+  ASSERT_EQ(s.status, 200);
+  EXPECT_EQ(s.js()["state"], "stopped");
+  EXPECT_EQ(c.post("/api/sessions/" + id + "/stop").status, 409);
+  server->server().app().sessions().drain_store();
+  auto run = c.get("/api/runs/" + std::to_string(s.js()["run_id"].get<long>())).js();
+  EXPECT_EQ(run["outcome"], "stopped");
+  EXPECT_EQ(run["reason"], "stopped by user");
+  EXPECT_EQ(run["changes"].size(), 1u);
+  EXPECT_EQ(run["samples_done"], s.js()["samples_done"]);
+  auto rep = c.post("/api/runs/" + std::to_string(s.js()["run_id"].get<long>()) + "/replay");
+  EXPECT_TRUE(rep.js()["matches"].get<bool>()) << rep.body;
+}
+
+TEST_F(ServerTest, BadInputGetsTheRightStatusAndTheServerKeepsServing) {
+  HttpClient c = client("ana", "ana-password");
+  auto expect = [&](const Reply& r, int status, const std::string& text) {
+    EXPECT_EQ(r.status, status) << r.body;
+    EXPECT_NE(r.body.find(text), std::string::npos) << r.body;
+    if (status >= 400) {
+      EXPECT_TRUE(r.js().contains("error")) << r.body;
+    }
+  };
+  expect(c.post("/api/sessions", std::string("{\"plant\": ")), 400, "not valid JSON");
+  expect(c.post("/api/sessions", std::string("{\"duration_s\": NaN}")), 400, "not valid JSON");
+  expect(c.post("/api/login", json{{"username", 5}, {"password", "x"}}), 400, "body.username: must be a string");
+  expect(c.post("/api/login", json{{"username", "ana"}, {"password", "x"}, {"remember", true}}), 400,
+         "body.remember: unknown field");
+  json doc = three_seconds("cauca_pd_table4.json");
+  doc["sample_time_s"] = 1.0;
+  doc["plant"]["parameters"] = {{"mass_kg", -1.0}};
+  doc["colour"] = "red";
+  auto invalid = c.post("/api/sessions", doc);
+  expect(invalid, 400, "sample_time_s");
+  std::set<std::string> paths;
+  const json invalid_body = invalid.js();
+  for (auto& i : invalid_body["issues"]) paths.insert(i["path"]);
+  EXPECT_EQ(paths.size(), 3u) << invalid.body;
+  EXPECT_TRUE(paths.count("sample_time_s"));
+  EXPECT_TRUE(paths.count("plant.parameters.mass_kg"));
+  EXPECT_TRUE(paths.count("colour"));
+  doc = three_seconds("cauca_pd_table4.json");
+  doc["duration_s"] = 100000.0;
+  expect(c.post("/api/sessions", doc), 400, "duration_s");
+  // oversized body
+  std::string big(2 * 1024 * 1024, ' ');
+  big = "{\"x\": \"" + big + "\"}";
+  expect(c.post("/api/sessions", big), 413, "larger than");
+  // path traversal on static files
+  for (const char* t : {"/../../etc/passwd", "/%2e%2e/%2e%2e/etc/passwd", "/a/..%2f..%2fetc/passwd", "/..\\..\\etc\\passwd"}) {
+    auto r = c.get(t);
+    EXPECT_TRUE(r.status == 400 || r.status == 404) << t << " " << r.status;
+    EXPECT_EQ(r.body.find("root:"), std::string::npos) << t;
+  }
+  expect(c.get("/%zz"), 400, "malformed percent escape");
+  // SQL metacharacters in every string field
+  const std::string evil = "x'; DROP TABLE runs; --";
+  expect(c.post("/api/login", json{{"username", evil}, {"password", evil}}), 401, "wrong");
+  doc = three_seconds("cauca_pd_table4.json");
+  doc["name"] = evil;
+  doc["description"] = "\" OR 1=1 --";
+  auto ok = c.post("/api/sessions", json{{"experiment", doc}, {"start", false}});
+  ASSERT_EQ(ok.status, 201) << ok.body;
+  doc["plant"]["preset"] = evil;
+  expect(c.post("/api/sessions", doc), 400, "plant.preset");
+  expect(c.get("/api/runs?preset=" + std::string("x%27%3B%20DROP%20TABLE%20runs%3B%20--")), 200, "runs");
+  expect(c.get("/api/runs?sort=started_at%3B%20DROP%20TABLE%20runs"), 400, "sort");
+  expect(c.get("/api/runs?limit=0"), 400, "query limit = '0'");
+  expect(c.get("/api/runs?color=red"), 400, "query color: unknown parameter");
+  expect(c.get("/api/runs/1%27%20OR%201=1"), 404, "run not found");
+  // the stored run still has its name, literally
+  const long run_id = ok.js()["run_id"];
+  EXPECT_EQ(c.get("/api/runs/" + std::to_string(run_id)).js()["document"]["name"], evil);
+  // another user's run and session: 404, not 403, so their existence does not leak
+  HttpClient ben = client("ben", "ben-password");
+  expect(ben.get("/api/runs/" + std::to_string(run_id)), 404, "run not found");
+  expect(ben.del("/api/runs/" + std::to_string(run_id)), 404, "run not found");
+  expect(ben.get("/api/sessions/" + ok.js()["id"].get<std::string>()), 404, "session not found");
+  expect(ben.post("/api/sessions/" + ok.js()["id"].get<std::string>() + "/start"), 404, "session not found");
+  EXPECT_EQ(ben.get("/api/runs").js()["total"], 0);
+  // unknown routes and methods
+  expect(c.get("/api/nothing"), 404, "no API route");
+  expect(c.request(http::verb::put, "/api/runs"), 405, "not allowed");
+  // still serving
+  EXPECT_EQ(c.get("/healthz").status, 200);
+  EXPECT_EQ(c.get("/api/runs/" + std::to_string(run_id)).status, 200);
+}
+
+TEST_F(ServerTest, AccessRulesAndLimits) {
+  HttpClient anon(server->port());
+  for (const char* t : {"/api/runs", "/api/sessions", "/api/users", "/api/presets", "/api/runs/1"})
+    EXPECT_EQ(anon.get(t).status, 401) << t;
+  HttpClient ana = client("ana", "ana-password");
+  EXPECT_EQ(ana.get("/api/users").status, 403);
+  EXPECT_EQ(ana.post("/api/users", json{{"username", "eve"}, {"password", "12345678"}, {"role", "admin"}}).status, 403);
+  EXPECT_EQ(ana.get("/api/runs?owner=ben").status, 403);
+  HttpClient root = client("root", "root-password");
+  auto created = root.post("/api/users", json{{"username", "carla"}, {"password", "carla-password"}, {"role", "student"}});
+  EXPECT_EQ(created.status, 201) << created.body;
+  EXPECT_EQ(root.post("/api/users", json{{"username", "carla"}, {"password", "carla-password"}, {"role", "student"}}).status, 409);
+  EXPECT_EQ(root.post("/api/users", json{{"username", "dan"}, {"password", "short"}, {"role", "student"}}).status, 400);
+  EXPECT_EQ(root.get("/api/users").js()["users"].size(), 5u);
+
+  // sessions per user
+  json doc = three_seconds("cauca_pd_table4.json");
+  std::vector<std::string> ids;
+  for (int i = 0; i < server->options.max_sessions_per_user; ++i) {
+    auto r = ana.post("/api/sessions", doc);
+    ASSERT_EQ(r.status, 201);
+    ids.push_back(r.js()["id"]);
+  }
+  auto over = ana.post("/api/sessions", doc);
+  EXPECT_EQ(over.status, 429);
+  EXPECT_NE(over.body.find("max_sessions_per_user"), std::string::npos);
+
+  // the WebSocket upgrade checks the token and the Origin
+  Viewer no_token(server->port(), ids[0], "");
+  EXPECT_TRUE(no_token.handshake_error());
+  EXPECT_EQ(no_token.handshake_status(), 401);
+  Viewer bad_origin(server->port(), ids[0], ana.cookie, "http://evil.example");
+  EXPECT_TRUE(bad_origin.handshake_error());
+  EXPECT_EQ(bad_origin.handshake_status(), 403);
+  HttpClient ben = client("ben", "ben-password");
+  Viewer other(server->port(), ids[0], ben.cookie);
+  EXPECT_EQ(other.handshake_status(), 404);
+  Viewer own(server->port(), ids[0], ana.cookie, "http://127.0.0.1:" + std::to_string(server->port()));
+  EXPECT_FALSE(own.handshake_error()) << own.handshake_error().message();
+
+  // login attempts per minute
+  HttpClient guess(server->port());
+  int limited = 0;
+  for (int i = 0; i < server->options.login_attempts_per_minute + 2; ++i)
+    if (guess.login("ben", "guess-" + std::to_string(i)).status == 429) ++limited;
+  EXPECT_EQ(limited, 2);
+}
+
+// A viewer that stops reading gets frames dropped (counted) and slows neither the session nor
+// the other viewer of the same session.
+TEST(ServerStreaming, ASlowViewerLosesFramesNotTheSessionOrOtherViewers) {
+  maglev::server::ServerOptions o;
+  o.ws_queue_frames = 4;
+  o.ws_send_buffer_bytes = 4096;
+  RunningServer server(o);
+  server.add_user("ana", Role::student, "ana-password");
+  HttpClient c(server.port());
+  ASSERT_EQ(c.login("ana", "ana-password").status, 200);
+  auto r = c.post("/api/sessions", three_seconds("cauca_pd_table4.json"));
+  ASSERT_EQ(r.status, 201);
+  const std::string id = r.js()["id"];
+  Viewer good(server.port(), id, c.cookie);
+  Viewer stalled(server.port(), id, c.cookie, "", 4096);   // never reads
+  ASSERT_FALSE(good.handshake_error());
+  ASSERT_FALSE(stalled.handshake_error());
+  std::thread reader([&] { good.read_all(20.0); });
+  ASSERT_EQ(c.post("/api/sessions/" + id + "/start").status, 200);
+  reader.join();
+  std::uint64_t next = 0;
+  for (auto [first, rows] : good.frames) {
+    EXPECT_EQ(first, next);
+    next = first + rows;
+  }
+  EXPECT_EQ(next, 3000u);
+  EXPECT_EQ(good.dropped_reported, 0u);
+  EXPECT_EQ(c.get("/api/sessions/" + id).js()["state"], "completed");
+  const auto metrics = c.get("/metrics").body;
+  const auto at = metrics.find("\nmaglev_frames_dropped_total ");
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_GT(std::stol(metrics.substr(at + 29)), 10) << metrics.substr(at, 60);
+}
+
+// Faster than 1 kHz: 5 kHz for one second, every sample streamed and stored.
+TEST_F(ServerTest, FiveKilohertzSessionStreamsEverySample) {
+  HttpClient c = client("ana", "ana-password");
+  json doc = three_seconds("quanser_cori_steps.json");
+  doc["sample_time_s"] = 0.0002;
+  doc["duration_s"] = 1.0;
+  auto r = c.post("/api/sessions", doc);
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string id = r.js()["id"];
+  Viewer v(server->port(), id, c.cookie);
+  std::thread reader([&] { v.read_all(20.0); });
+  ASSERT_EQ(c.post("/api/sessions/" + id + "/start").status, 200);
+  reader.join();
+  std::uint64_t next = 0;
+  for (auto [first, rows] : v.frames) {
+    EXPECT_EQ(first, next);
+    next = first + rows;
+  }
+  EXPECT_EQ(next, 5000u);
+  EXPECT_EQ(v.hello["sample_time_s"], 0.0002);
+  server->server().app().sessions().drain_store();
+  auto run = c.get("/api/runs/" + std::to_string(r.js()["run_id"].get<long>())).js();
+  EXPECT_EQ(run["samples_done"], 5000);
+  EXPECT_EQ(run["outcome"], "completed");
+}
+
+TEST(ServerLimits, IdleSessionsStopAndOversizedWebSocketMessagesClose) {
+  maglev::server::ServerOptions o;
+  o.idle_timeout_s = 1.0;
+  o.max_ws_message_bytes = 1024;
+  RunningServer server(o);
+  server.add_user("ana", Role::student, "ana-password");
+  HttpClient c(server.port());
+  ASSERT_EQ(c.login("ana", "ana-password").status, 200);
+  auto r = c.post("/api/sessions", three_seconds("cauca_pd_table4.json"));
+  ASSERT_EQ(r.status, 201);
+  const std::string id = r.js()["id"];
+  Viewer v(server.port(), id, c.cookie);
+  ASSERT_FALSE(v.handshake_error());
+  EXPECT_FALSE(v.send_text("ping"));
+  EXPECT_FALSE(v.send_text(std::string(4096, 'x')));   // over max_ws_message_bytes: the server closes
+  v.read_all(5.0);
+  bool pong = false;
+  for (const auto& t : v.texts) pong = pong || t == "{\"type\":\"pong\"}";
+  EXPECT_TRUE(pong);
+  // the session itself is unaffected, and stops when idle
+  std::this_thread::sleep_for(std::chrono::milliseconds(1600));
+  auto st = c.get("/api/sessions/" + id).js();
+  EXPECT_EQ(st["state"], "stopped");
+  EXPECT_NE(st["reason"].get<std::string>().find("idle"), std::string::npos) << st.dump();
+}
+
+TEST_F(ServerTest, HealthMetricsAndStaticFiles) {
+  HttpClient c(server->port());
+  auto h = c.get("/healthz");
+  ASSERT_EQ(h.status, 200);
+  EXPECT_EQ(h.js()["status"], "ok");
+  EXPECT_GE(h.js()["schema_version"].get<int>(), 1);
+  c.get("/api/me");
+  auto m = c.get("/metrics");
+  ASSERT_EQ(m.status, 200);
+  for (const char* name : {"maglev_sessions_live", "maglev_late_ticks_total", "maglev_frames_dropped_total",
+                           "maglev_http_requests_total{method=\"GET\",route=\"/api/me\",status=\"401\"} 1",
+                           "maglev_http_request_duration_seconds_bucket"})
+    EXPECT_NE(m.body.find(name), std::string::npos) << name;
+  // without web/dist: a page that says so
+  auto root = c.get("/");
+  EXPECT_EQ(root.status, 200);
+  EXPECT_NE(root.body.find("not built"), std::string::npos);
+  std::filesystem::create_directories(server->dir() + "/web/assets");
+  std::ofstream(server->dir() + "/web/index.html") << "<!doctype html><title>lab</title>";
+  std::ofstream(server->dir() + "/web/assets/app.js") << "console.log(1)";
+  EXPECT_EQ(c.get("/").body, "<!doctype html><title>lab</title>");
+  auto js = c.get("/assets/app.js");
+  EXPECT_EQ(js.status, 200);
+  EXPECT_EQ(js.headers["Content-Type"], "text/javascript; charset=utf-8");
+  EXPECT_EQ(c.get("/assets/missing.js").status, 404);
+}
+
+// Every route of the server is in the OpenAPI document with its method, and every operation of
+// the document is a route.
+TEST(OpenApi, DocumentsEveryRouteAndNothingElse) {
+  const auto& doc = maglev::server::openapi_document();
+  EXPECT_EQ(doc["openapi"].get<std::string>().substr(0, 2), "3.");
+  std::set<std::string> from_routes, from_doc;
+  for (const auto& r : maglev::server::App::routes()) {
+    std::string m(http::to_string(r.method));
+    for (char& ch : m) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    from_routes.insert(m + " " + r.pattern);
+  }
+  for (auto& [path, ops] : doc["paths"].items())
+    for (auto& [method, op] : ops.items()) {
+      from_doc.insert(method + " " + path);
+      EXPECT_TRUE(op.contains("responses")) << method << " " << path;
+    }
+  EXPECT_EQ(from_routes, from_doc);
+}
