@@ -1,6 +1,7 @@
 // A 10 s experiment at 1 kHz on each preset with its paper controller, batch (as grading runs
 // it): nanoseconds per sample (plant + controller + trace) and the multiple of real time.
-// Also the integrator alternatives the simulated rig was chosen from (BENCHMARKS.md).
+// Also the integrator alternatives the simulated rig was chosen from, and the plain integration
+// its speed-ups are measured against (BENCHMARKS.md).
 #include "maglev/sim/batch.h"
 
 #include <benchmark/benchmark.h>
@@ -43,6 +44,14 @@ sim::IntegratorOptions rk4(int steps) {
   o.steps_per_sample = steps;
   return o;
 }
+// The plain integration the speed-ups are measured against: always with rootfinding, ARKODE's
+// serial N_Vector operations (the simulated rig before them; the same traces, bit for bit).
+sim::IntegratorOptions plain(int steps) {
+  sim::IntegratorOptions o = rk4(steps);
+  o.root_free_first = false;
+  o.small_vector_kernels = false;
+  return o;
+}
 sim::IntegratorOptions adaptive(double rtol) {
   sim::IntegratorOptions o;
   o.method = sim::IntegratorOptions::Method::erk_adaptive;
@@ -57,6 +66,15 @@ BENCHMARK_CAPTURE(run10s, cauca_table4_rk4, std::string("cauca_pd_table4.json"),
 BENCHMARK_CAPTURE(run10s, ecp_switched_rk4, std::string("ecp_fl_switched.json"), rk4(1))->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(run10s, quanser_cori_rk4, std::string("quanser_cori_steps.json"), rk4(1))->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(run10s, quanser_crem_rk4, std::string("quanser_crem_steps.json"), rk4(1))->Unit(benchmark::kMillisecond);
+// The same four runs with the plain integration.
+BENCHMARK_CAPTURE(run10s, cauca_table4_rk4_plain, std::string("cauca_pd_table4.json"), plain(1))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(run10s, ecp_switched_rk4_plain, std::string("ecp_fl_switched.json"), plain(1))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(run10s, quanser_cori_rk4_plain, std::string("quanser_cori_steps.json"), plain(1))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(run10s, quanser_crem_rk4_plain, std::string("quanser_crem_steps.json"), plain(1))->Unit(benchmark::kMillisecond);
+// A run that keeps hitting the stops (PD Table 3 swings between them): the samples with a
+// contact are integrated twice (without, then with rootfinding), the worst case of the scheme.
+BENCHMARK_CAPTURE(run10s, cauca_table3_contacts_rk4, std::string("cauca_pd_table3.json"), rk4(1))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(run10s, cauca_table3_contacts_rk4_plain, std::string("cauca_pd_table3.json"), plain(1))->Unit(benchmark::kMillisecond);
 // The alternatives, on the quanser CORi run.
 BENCHMARK_CAPTURE(run10s, quanser_cori_rk4_x4, std::string("quanser_cori_steps.json"), rk4(4))->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(run10s, quanser_cori_erk_adaptive_1e6, std::string("quanser_cori_steps.json"), adaptive(1e-6))->Unit(benchmark::kMillisecond);

@@ -12,14 +12,28 @@
 // stick, slip) and ARKODE is reset at that point.
 //
 // Method: ERKStep (explicit Runge–Kutta) with a fixed step of Ts/steps_per_sample and the
-// classic 4-stage RK4 table, which is not first-same-as-last. The three plants are not stiff at
-// a 1 ms sample (the fastest linearized poles are below 100 rad/s: |λh| < 0.1), so an explicit
-// fixed-step method is both accurate (tests/sim/accuracy_test.cpp bounds the difference to a
-// reference solution) and cheapest per sample; BENCHMARKS.md has the measurements behind the
-// choice (adaptive ERK and CVODE BDF were slower for the same accuracy).
+// classic 4-stage RK4 table, which is not first-same-as-last; no error control, so no tolerance
+// applies (the adaptive ERK of IntegratorOptions, rtol/atol, is only a benchmark comparison).
+// The three plants are not stiff at a 1 ms sample (the fastest linearized poles are below
+// 100 rad/s: |λh| < 0.1), so an explicit fixed-step method is both accurate (the
+// SimulatedRigAccuracy test in tests/sim/simulated_rig_test.cpp bounds the difference to a
+// 64-steps-per-sample solution) and cheapest per sample; BENCHMARKS.md has the measurements
+// behind the choice (adaptive ERK was slower for the same accuracy; implicit CVODE BDF would
+// only add a linear solve to a non-stiff problem).
 // The command changes at every sample, so the integrator is reset at every sample boundary:
 // ARKODE may otherwise reuse f(t_k, x_k) evaluated with the previous command (for its
 // interpolant), which would be wrong for a held input.
+//
+// Speed (measured in BENCHMARKS.md; ARKODE's per-step machinery dominates for 2–3 states):
+//   - Two ERKStep integrators with the same settings, one with the root functions and one
+//     without. Each sample is first integrated without them; if no root function changed sign
+//     between the ends of any step (the only way ARKODE detects a root), that result is the
+//     one rootfinding would have produced, bit for bit, and is kept. Otherwise (a contact,
+//     reversal or slip may lie in the sample) the sample is integrated again from its start
+//     with rootfinding. Whichever integrator runs a sample is reset at its start, as above.
+//   - ARKODE's per-step vector operations on y (linear combination, linear sum, scale, const,
+//     WRMS norm) are replaced by small-vector kernels doing the same arithmetic in the same
+//     order as the serial N_Vector's (bit-identical), without its per-call overhead.
 // Every SUNDIALS call is checked; every handle is owned by a unique_ptr with its deleter.
 #include "maglev/sim/simulated_rig.h"
 
@@ -97,13 +111,112 @@ T check_ptr(T p, const char* call) {
   return p;
 }
 
+// Small-vector kernels for the N_Vector operations ARKODE's explicit stepping uses per step
+// (the plants have 2 or 3 states). They do the same arithmetic in the same order as the serial
+// N_Vector's own operations, so results are bit-identical; what they save is the generic
+// loops' per-call overhead, which dominates at this size.
+template <int N>
+void lincomb_n(int nvec, const realtype* c, const N_Vector* X, N_Vector z) {
+  realtype* zd = NV_DATA_S(z);
+  if (X[0] == z) {   // z = c0 z + sum c_i X_i (c0 == 1: no scaling, as the serial version)
+    if (c[0] != 1.0)
+      for (int j = 0; j < N; ++j) zd[j] *= c[0];
+  } else {
+    const realtype* xd = NV_DATA_S(X[0]);
+    for (int j = 0; j < N; ++j) zd[j] = c[0] * xd[j];
+  }
+  for (int i = 1; i < nvec; ++i) {   // vector by vector, as the serial version (z may alias X[i])
+    const realtype* xd = NV_DATA_S(X[i]);
+    const realtype ci = c[i];
+    for (int j = 0; j < N; ++j) zd[j] += ci * xd[j];
+  }
+}
+// N > 0: the length known at compile time (unrolled); 0: read from the vector.
+template <int N>
+void scale_n(realtype c, N_Vector x, N_Vector z) {
+  const sunindextype n = N > 0 ? N : NV_LENGTH_S(x);
+  const realtype* xd = NV_DATA_S(x);
+  realtype* zd = NV_DATA_S(z);
+  if (z == x) {
+    for (sunindextype i = 0; i < n; ++i) zd[i] *= c;
+  } else if (c == 1.0) {
+    for (sunindextype i = 0; i < n; ++i) zd[i] = xd[i];
+  } else if (c == -1.0) {
+    for (sunindextype i = 0; i < n; ++i) zd[i] = -xd[i];
+  } else {
+    for (sunindextype i = 0; i < n; ++i) zd[i] = c * xd[i];
+  }
+}
+void small_scale(realtype c, N_Vector x, N_Vector z) {
+  switch (NV_LENGTH_S(x)) {
+    case 2: scale_n<2>(c, x, z); return;
+    case 3: scale_n<3>(c, x, z); return;
+    default: scale_n<0>(c, x, z); return;
+  }
+}
+// The serial version's special cases reduce to these three formulas (its others, such as
+// y += a x or z = b y − x, give the same IEEE results as a x + b y).
+template <int N>
+void linear_sum_n(realtype a, N_Vector x, realtype b, N_Vector y, N_Vector z) {
+  const sunindextype n = N > 0 ? N : NV_LENGTH_S(x);
+  const realtype* xd = NV_DATA_S(x);
+  const realtype* yd = NV_DATA_S(y);
+  realtype* zd = NV_DATA_S(z);
+  if (a == b) {
+    for (sunindextype i = 0; i < n; ++i) zd[i] = a * (xd[i] + yd[i]);
+  } else if (a == -b) {
+    for (sunindextype i = 0; i < n; ++i) zd[i] = a * (xd[i] - yd[i]);
+  } else {
+    for (sunindextype i = 0; i < n; ++i) zd[i] = (a * xd[i]) + (b * yd[i]);
+  }
+}
+void small_linear_sum(realtype a, N_Vector x, realtype b, N_Vector y, N_Vector z) {
+  switch (NV_LENGTH_S(x)) {
+    case 2: linear_sum_n<2>(a, x, b, y, z); return;
+    case 3: linear_sum_n<3>(a, x, b, y, z); return;
+    default: linear_sum_n<0>(a, x, b, y, z); return;
+  }
+}
+void small_const(realtype c, N_Vector z) {
+  const sunindextype n = NV_LENGTH_S(z);
+  realtype* zd = NV_DATA_S(z);
+  for (sunindextype i = 0; i < n; ++i) zd[i] = c;
+}
+// As the serial version: one vector is a scale, two a linear sum, more the fused loop.
+int small_linear_combination(int nvec, realtype* c, N_Vector* X, N_Vector z) {
+  if (nvec == 1) {
+    small_scale(c[0], X[0], z);
+    return 0;
+  }
+  if (nvec == 2) {
+    small_linear_sum(c[0], X[0], c[1], X[1], z);
+    return 0;
+  }
+  switch (NV_LENGTH_S(z)) {
+    case 2: lincomb_n<2>(nvec, c, X, z); return 0;
+    case 3: lincomb_n<3>(nvec, c, X, z); return 0;
+    default: return N_VLinearCombination_Serial(nvec, c, X, z);
+  }
+}
+realtype small_wrms_norm(N_Vector x, N_Vector w) {
+  const sunindextype n = NV_LENGTH_S(x);
+  const realtype* xd = NV_DATA_S(x);
+  const realtype* wd = NV_DATA_S(w);
+  realtype sum = 0.0;
+  for (sunindextype i = 0; i < n; ++i) {
+    const realtype p = xd[i] * wd[i];
+    sum += p * p;
+  }
+  return std::sqrt(sum / static_cast<realtype>(n));
+}
+
 }  // namespace
 
 struct SimulatedRig::Impl {
   const ctl::NominalModel* model = nullptr;
   NonIdealities ni;
   int n = 0, gi = 0, vi = 0, ci = -1;
-  double lo = 0, hi = 0, mass = 0, Fs = 0, Fc = 0, u_min = 0, u_max = 0;
+  double lo = 0, hi = 0, mass = 0, weight = 0, Fs = 0, Fc = 0, u_min = 0, u_max = 0;
   double Ts = 0, h = 0;
   bool friction = false;
   bool needs_settle = true;
@@ -117,12 +230,18 @@ struct SimulatedRig::Impl {
   std::uint64_t seed = 0;
   std::unique_ptr<std::remove_pointer_t<SUNContext>, ContextDeleter> ctx;
   std::unique_ptr<std::remove_pointer_t<N_Vector>, VectorDeleter> y;
-  std::unique_ptr<void, ArkodeDeleter> mem;
+  std::unique_ptr<void, ArkodeDeleter> mem;    // with the root functions
+  std::unique_ptr<void, ArkodeDeleter> fast;   // the same integrator without them
+  int fixed_steps = 0;
+  bool root_free_first = true;
+  long nfe_warmup = 0;                          // evaluations of the constructor's warm-up
+  std::vector<double> x_start;                  // the state at the sample's start (fallback)
+  double g_start[3] = {0, 0, 0}, g_now[3] = {0, 0, 0};
   std::unique_ptr<std::remove_pointer_t<ARKodeButcherTable>, TableDeleter> table;
   ctl::PlantEvents* events = nullptr;
   int root_info[3] = {0, 0, 0};
 
-  double* x() { return N_VGetArrayPointer(y.get()); }
+  double* x() { return NV_DATA_S(y.get()); }   // serial vectors: the data pointer directly
 
   // Net force along the gap other than dry friction, per unit mass, at state s.
   double other_accel(const double* s) {
@@ -132,8 +251,8 @@ struct SimulatedRig::Impl {
 
   static int rhs(realtype, N_Vector yv, N_Vector ydot, void* user) {
     auto* self = static_cast<Impl*>(user);
-    const double* s = N_VGetArrayPointer(yv);
-    double* d = N_VGetArrayPointer(ydot);
+    const double* s = NV_DATA_S(yv);
+    double* d = NV_DATA_S(ydot);
     // A Runge–Kutta stage may probe a point beyond a stop before the root is located; the model
     // is not defined there (and the force laws divide by the gap), so the gap is held at the
     // stop for the evaluation.
@@ -161,7 +280,7 @@ struct SimulatedRig::Impl {
 
   static int roots(realtype, N_Vector yv, realtype* g, void* user) {
     auto* self = static_cast<Impl*>(user);
-    const double* s = N_VGetArrayPointer(yv);
+    const double* s = NV_DATA_S(yv);
     g[0] = g[1] = g[2] = 1.0;
     switch (self->mode) {
       case Mode::free:
@@ -260,6 +379,69 @@ struct SimulatedRig::Impl {
     return true;
   }
 
+  // The margin below which a root function counts as possibly zero: its scale in this mode.
+  double root_margin(int i) const {
+    if (mode != Mode::free) return kRootMargin * weight;      // forces (N)
+    return kRootMargin * (i < 2 ? hi - lo : (hi - lo) / Ts);  // gaps (m), velocity (m/s)
+  }
+
+  // True when every root function keeps, in g_now, the strict sign it had at the sample's
+  // start and stays clear of zero by the margin.
+  bool same_signs() {
+    roots(0.0, y.get(), g_now, this);
+    for (int i = 0; i < kRoots; ++i)
+      if (!(g_now[i] * g_start[i] > 0.0 && std::abs(g_now[i]) > root_margin(i))) return false;
+    return true;
+  }
+
+  // Integrates the sample [t, t_end] with the root-free integrator `fast` and returns true when
+  // no root function changed sign (or came within the margin of zero) at any step end. The
+  // integrator with the root functions would then have found no root either (ARKODE detects a
+  // root only as a sign change between the two ends of a step, or an exact zero at one), and,
+  // taking the same steps with the same arithmetic, would have returned the same state: the
+  // result is bit-identical to integrating with rootfinding (checked on every example's full
+  // trace, at 1 and 4 steps per sample). Otherwise restores the state of the sample's start and
+  // returns false; the caller integrates the sample again with rootfinding.
+  bool evolve_without_roots(double t_end) {
+    double* s = x();
+    std::copy(s, s + n, x_start.begin());
+    roots(t, y.get(), g_start, this);
+    for (int i = 0; i < kRoots; ++i)
+      if (!(std::abs(g_start[i]) > root_margin(i))) return false;
+    check(ERKStepReset(fast.get(), t, y.get()), "ERKStepReset");
+    bool ok = true;
+    double tret = t;
+    if (fixed_steps > 0) {
+      // One step at a time (ARK_ONE_STEP), as many as the rooted integrator takes. It runs with
+      // a stop time at t_end; that matters only for the last step, and only when t + h misses
+      // t_end in floating point: ARKODE then shortens the step by a few ulps or interpolates to
+      // t_end. The stop time is set in exactly those samples (the same arithmetic); otherwise
+      // the step lands on t_end and the stop time would only cost an interpolation at the
+      // step's end.
+      for (int j = 0; ok && j < fixed_steps; ++j) {
+        if (j == fixed_steps - 1 && tret + h != t_end)
+          check(ERKStepSetStopTime(fast.get(), t_end), "ERKStepSetStopTime");
+        check(ERKStepEvolve(fast.get(), t_end, y.get(), &tret, ARK_ONE_STEP), "ERKStepEvolve");
+        ok = same_signs();
+      }
+    } else {   // adaptive (bench/ only): every step with the stop time
+      check(ERKStepSetStopTime(fast.get(), t_end), "ERKStepSetStopTime");
+      while (ok && tret < t_end - 1e-12 * Ts) {
+        check(ERKStepEvolve(fast.get(), t_end, y.get(), &tret, ARK_ONE_STEP), "ERKStepEvolve");
+        ok = same_signs();
+      }
+    }
+    if (!ok) std::copy(x_start.begin(), x_start.end(), s);
+    return ok;
+  }
+
+  long total_rhs_evaluations() const {
+    long a = 0, b = 0;
+    check(ERKStepGetNumRhsEvals(mem.get(), &a), "ERKStepGetNumRhsEvals");
+    check(ERKStepGetNumRhsEvals(fast.get(), &b), "ERKStepGetNumRhsEvals");
+    return a + b;
+  }
+
   // Handles a root found at time tr in the current mode.
   void on_root(double tr) {
     check(ERKStepGetRootInfo(mem.get(), root_info), "ERKStepGetRootInfo");
@@ -313,6 +495,9 @@ struct SimulatedRig::Impl {
   }
 
   std::normal_distribution<double> normal{0.0, 1.0};
+  // A root function this close to zero (relative to its scale) at a step end is treated as a
+  // possible root: far above the round-off by which the two integrators' end points may differ.
+  static constexpr double kRootMargin = 1e-9;
   static constexpr double kRestVelocity = 5e-3;   // m/s: a rebound slower than this rests
 };
 
@@ -332,6 +517,7 @@ SimulatedRig::SimulatedRig(std::unique_ptr<ctl::NominalModel> true_model, const 
   m.hi = model_->gap_max_m();
   m.mass = model_->get("mass_kg");
   const double weight = m.mass * model_->get("gravity_m_s2");
+  m.weight = weight;
   m.Fs = ni.static_friction_ratio * weight;
   m.Fc = ni.coulomb_friction_ratio * weight;
   m.friction = m.Fs > 0.0 || m.Fc > 0.0;
@@ -366,24 +552,58 @@ SimulatedRig::SimulatedRig(std::unique_ptr<ctl::NominalModel> true_model, const 
   // Fused vector operations: one loop for a Runge–Kutta stage combination instead of a chain of
   // pairwise sums (ARKODE's clones of y inherit them). Measured in BENCHMARKS.md.
   check(N_VEnableFusedOps_Serial(m.y.get(), SUNTRUE), "N_VEnableFusedOps_Serial");
+  // The small-vector kernels (above) for the operations ARKODE calls per step; ARKODE's copies
+  // of y (N_VClone) inherit them. Measured in BENCHMARKS.md.
+  if (options.small_vector_kernels) {
+    m.y->ops->nvlinearcombination = &small_linear_combination;
+    m.y->ops->nvlinearsum = &small_linear_sum;
+    m.y->ops->nvscale = &small_scale;
+    m.y->ops->nvconst = &small_const;
+    m.y->ops->nvwrmsnorm = &small_wrms_norm;
+  }
   std::copy(m.x0.begin(), m.x0.end(), m.x());
-  m.mem.reset(check_ptr(ERKStepCreate(&Impl::rhs, 0.0, m.y.get(), ctx), "ERKStepCreate"));
-  check(ERKStepSetUserData(m.mem.get(), &m), "ERKStepSetUserData");
   // Classic RK4: c = (0, 1/2, 1/2, 1), b = (1/6, 1/3, 1/3, 1/6); not first-same-as-last.
   realtype c[4] = {0.0, 0.5, 0.5, 1.0};
   realtype A[16] = {0, 0, 0, 0, 0.5, 0, 0, 0, 0, 0.5, 0, 0, 0, 0, 1.0, 0};
   realtype b[4] = {1.0 / 6, 1.0 / 3, 1.0 / 3, 1.0 / 6};
-  if (options.method == IntegratorOptions::Method::rk4_fixed) {
+  if (options.method == IntegratorOptions::Method::rk4_fixed)
     m.table.reset(check_ptr(ARKodeButcherTable_Create(4, 4, 0, c, A, b, nullptr), "ARKodeButcherTable_Create"));
-    check(ERKStepSetTable(m.mem.get(), m.table.get()), "ERKStepSetTable");
-    check(ERKStepSetFixedStep(m.mem.get(), m.h), "ERKStepSetFixedStep");
-  } else {   // for comparison (bench/): ARKODE's default adaptive ERK
-    if (!(options.rtol > 0.0) || !(options.atol > 0.0)) throw ctl::ParameterError("rtol, atol: must be > 0");
-    check(ERKStepSStolerances(m.mem.get(), options.rtol, options.atol), "ERKStepSStolerances");
-  }
-  check(ERKStepSetMaxNumSteps(m.mem.get(), 100000), "ERKStepSetMaxNumSteps");
-  check(ERKStepSetInterpolantType(m.mem.get(), ARK_INTERP_HERMITE), "ERKStepSetInterpolantType");
+  else if (!(options.rtol > 0.0) || !(options.atol > 0.0))
+    throw ctl::ParameterError("rtol, atol: must be > 0");
+  // Two integrators with the same method and settings: `mem` with the root functions, `fast`
+  // without (see evolve_without_roots).
+  auto make = [&] {
+    void* p = check_ptr(ERKStepCreate(&Impl::rhs, 0.0, m.y.get(), ctx), "ERKStepCreate");
+    std::unique_ptr<void, ArkodeDeleter> owned(p);
+    check(ERKStepSetUserData(p, &m), "ERKStepSetUserData");
+    if (options.method == IntegratorOptions::Method::rk4_fixed) {
+      check(ERKStepSetTable(p, m.table.get()), "ERKStepSetTable");
+      check(ERKStepSetFixedStep(p, m.h), "ERKStepSetFixedStep");
+    } else {   // for comparison (bench/): ARKODE's default adaptive ERK
+      check(ERKStepSStolerances(p, options.rtol, options.atol), "ERKStepSStolerances");
+    }
+    check(ERKStepSetMaxNumSteps(p, 100000), "ERKStepSetMaxNumSteps");
+    check(ERKStepSetInterpolantType(p, ARK_INTERP_HERMITE), "ERKStepSetInterpolantType");
+    return owned;
+  };
+  if (options.method == IntegratorOptions::Method::rk4_fixed) m.fixed_steps = steps;
+  m.root_free_first = options.root_free_first;
+  m.mem = make();
+  m.fast = make();
   m.set_roots(true);
+  m.x_start.assign(static_cast<size_t>(m.n), 0.0);
+  // Warm-up: each integrator's first step allocates its work vectors; one step of each here
+  // keeps apply() free of allocation even when the rooted integrator is first needed late.
+  // The state is restored and start() resets both; rhs_evaluations() leaves these out.
+  m.u = std::clamp(0.0, m.u_min, m.u_max);
+  for (void* p : {m.mem.get(), m.fast.get()}) {
+    double tret = 0.0;
+    check(ERKStepSetStopTime(p, m.h), "ERKStepSetStopTime");
+    check(ERKStepEvolve(p, m.h, m.y.get(), &tret, ARK_ONE_STEP), "ERKStepEvolve");
+    std::copy(m.x0.begin(), m.x0.end(), m.x());
+    check(ERKStepReset(p, 0.0, m.y.get()), "ERKStepReset");
+  }
+  m.nfe_warmup = m.total_rhs_evaluations();
 }
 
 SimulatedRig::~SimulatedRig() = default;
@@ -392,11 +612,7 @@ std::span<const double> SimulatedRig::true_state() const {
   return {N_VGetArrayPointer(impl_->y.get()), static_cast<size_t>(impl_->n)};
 }
 
-long SimulatedRig::rhs_evaluations() const {
-  long n = 0;
-  check(ERKStepGetNumRhsEvals(impl_->mem.get(), &n), "ERKStepGetNumRhsEvals");
-  return n;
-}
+long SimulatedRig::rhs_evaluations() const { return impl_->total_rhs_evaluations() - impl_->nfe_warmup; }
 
 ctl::Measurement SimulatedRig::start() {
   Impl& m = *impl_;
@@ -425,15 +641,19 @@ ctl::Measurement SimulatedRig::apply(double command) {
   } else {
     changed = m.depart_if_forced();
   }
-  m.reset_at(m.t, changed);   // a new held command: no stage from the previous one is reused
-  check(ERKStepSetStopTime(m.mem.get(), t_end), "ERKStepSetStopTime");
-  double tret = m.t;
-  while (tret < t_end - 1e-12 * m.Ts) {
-    const int flag = ERKStepEvolve(m.mem.get(), t_end, m.y.get(), &tret, ARK_NORMAL);
-    check(flag, "ERKStepEvolve");
-    if (flag == ARK_ROOT_RETURN) {
-      m.on_root(tret);
-      check(ERKStepSetStopTime(m.mem.get(), t_end), "ERKStepSetStopTime");
+  if (changed) m.set_roots(false);
+  if (!m.root_free_first || !m.evolve_without_roots(t_end)) {
+    // A root may lie in this sample: integrate it again with the root functions.
+    m.reset_at(m.t, false);   // a new held command: no stage from the previous one is reused
+    check(ERKStepSetStopTime(m.mem.get(), t_end), "ERKStepSetStopTime");
+    double tret = m.t;
+    while (tret < t_end - 1e-12 * m.Ts) {
+      const int flag = ERKStepEvolve(m.mem.get(), t_end, m.y.get(), &tret, ARK_NORMAL);
+      check(flag, "ERKStepEvolve");
+      if (flag == ARK_ROOT_RETURN) {
+        m.on_root(tret);
+        check(ERKStepSetStopTime(m.mem.get(), t_end), "ERKStepSetStopTime");
+      }
     }
   }
   m.t = t_end;

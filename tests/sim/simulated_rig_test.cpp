@@ -7,6 +7,9 @@
 
 #include <gtest/gtest.h>
 
+#include <bit>
+#include <cstdint>
+
 #include <cmath>
 #include <set>
 #include <sstream>
@@ -202,4 +205,33 @@ TEST(SimulatedRig, WorkPerSampleDoesNotGrowWithTheRun) {
   const long late = rig->rhs_evaluations() - mid;
   EXPECT_EQ(late, early);
   EXPECT_EQ(early, 4000);   // one RK4 step (4 evaluations) per 1 ms sample
+}
+
+// The speed-ups of the simulated rig (root finding only where a root can be, small-vector
+// kernels) change no bit of any trace, contacts found right after root-free samples included.
+TEST(SimulatedRig, SpeedUpsLeaveTracesBitIdentical) {
+  for (const char* ex : {"cauca_pd_table2.json", "cauca_pd_table3.json", "ecp_fl_pi.json",
+                         "ecp_fl_switched_sine_0p1Hz.json", "quanser_cori_steps.json"}) {
+    for (int steps : {1, 4}) {
+      const auto doc = example(ex);
+      sim::IntegratorOptions fast;
+      fast.steps_per_sample = steps;
+      sim::IntegratorOptions plain = fast;
+      plain.root_free_first = false;
+      plain.small_vector_kernels = false;
+      const auto a = run(doc, fast), b = run(doc, plain);
+      const auto& ta = a->loop->trace();
+      const auto& tb = b->loop->trace();
+      ASSERT_EQ(ta.columns(), tb.columns());
+      ASSERT_EQ(ta.rows(), tb.rows());
+      for (size_t c = 0; c < ta.columns(); ++c) {
+        const auto x = ta.column(c), y = tb.column(c);
+        for (size_t k = 0; k < x.size(); ++k)
+          ASSERT_EQ(std::bit_cast<std::uint64_t>(x[k]), std::bit_cast<std::uint64_t>(y[k]))
+              << ex << ", " << steps << " steps/sample, " << ta.column_names()[c] << ", row " << k;
+      }
+      EXPECT_EQ(a->metrics.contact_events, b->metrics.contact_events) << ex;
+      EXPECT_EQ(a->metrics.slip_events, b->metrics.slip_events) << ex;
+    }
+  }
 }

@@ -48,6 +48,11 @@ struct IntegratorOptions {
   double max_step_s = 1e-3;     // rk4_fixed: and no step longer than this (3 ms → 3 steps)
   double rtol = 1e-6;           // erk_adaptive: ARKODE's default 4th-order ERK, these tolerances
   double atol = 1e-9;
+  // Speed-ups that leave every rk4_fixed result bit-identical (simulated_rig.cpp explains them;
+  // with erk_adaptive the step-size history may differ after a sample redone with rootfinding);
+  // off only to measure or to test them against the plain integration.
+  bool root_free_first = true;       // integrate each sample without rootfinding, redo if a root may lie in it
+  bool small_vector_kernels = true;  // ARKODE's per-step N_Vector operations by small-vector kernels
 };
 
 class SimulatedRig final : public control::Plant {
@@ -71,6 +76,9 @@ class SimulatedRig final : public control::Plant {
   control::PlantEvents events() const override { return events_; }
 
   const control::NominalModel& model() const { return *model_; }
+  // Right-hand side evaluations of the integration so far (both of its ARKODE integrators,
+  // including a root-free attempt at a sample that was then integrated again with rootfinding;
+  // not the constructor's warm-up step).
   long rhs_evaluations() const;
 
  private:
