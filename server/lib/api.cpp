@@ -518,7 +518,8 @@ Response App::dispatch(Call& call) {
         params.push_back({{"name", s.name}, {"value", model->get(s.name)}, {"unit", s.unit}, {"min", s.min}, {"max", s.max},
                           {"description", s.description}});
       json extra = json::array();
-      for (const auto& e : sim::parse_options().extra_plant_parameters[p])
+      const auto sim_options = sim::parse_options();   // kept alive: the loop reads into it
+      for (const auto& e : sim_options.extra_plant_parameters.at(p))
         extra.push_back({{"name", e.name}, {"min", e.min}, {"max", e.max}, {"description", e.description}});
       out.push_back({{"preset", p},
                      {"operating_gap_m", model->operating_gap_m()},

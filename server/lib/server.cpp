@@ -7,6 +7,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include <array>
 #include <cstring>
 #include <deque>
 #include <filesystem>
@@ -213,6 +214,17 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void do_close() {
     beast::error_code ec;
     stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    // Lingering close: read and discard what the client still sends (the rest of a refused
+    // body) for up to 2 s, so that closing does not reset the connection before the client has
+    // read our answer.
+    stream_.expires_after(std::chrono::seconds(2));
+    do_drain();
+  }
+
+  void do_drain() {
+    stream_.async_read_some(net::buffer(drain_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (!ec) self->do_drain();
+    });
   }
 
   beast::tcp_stream stream_;
@@ -220,6 +232,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   App& app_;
   std::string client_;
   std::optional<http::request_parser<http::string_body>> parser_;
+  std::array<char, 16384> drain_{};
 };
 
 // ---------------------------------------------------------------- listener

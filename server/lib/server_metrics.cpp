@@ -34,7 +34,7 @@ std::string ServerMetrics::prometheus_text() {
   gauge("maglev_sessions_live", "Real-time sessions now live (created, running or paused).", "gauge", sessions_live);
   gauge("maglev_sessions_started_total", "Real-time sessions started.", "counter", sessions_started);
   gauge("maglev_samples_total", "Control samples computed by real-time sessions.", "counter", samples);
-  gauge("maglev_late_ticks_total", "Scheduler passes that found a session behind by more than one tick.", "counter",
+  gauge("maglev_late_ticks_total", "Samples computed more than max(Ts, 1 ms) after their due time.", "counter",
         late_ticks);
   gauge("maglev_frames_sent_total", "WebSocket sample frames queued to viewers.", "counter", frames_sent);
   gauge("maglev_frames_dropped_total", "WebSocket sample frames dropped for slow viewers.", "counter", frames_dropped);

@@ -322,12 +322,14 @@ void SessionManager::advance(LabSession& s, clock_type::time_point now) {
   long due = static_cast<long>(std::floor(elapsed / Ts)) + 1;   // samples 0..due-1 are due
   if (due > loop.samples_total()) due = loop.samples_total();
   const long before = loop.samples_done();
-  if (due > before) {
-    const double lateness = elapsed - static_cast<double>(before) * Ts;
-    if (lateness > std::max(Ts, 1e-3) + Ts) {
-      ++s.late_ticks_;
-      ++metrics_.late_ticks;
-    }
+  // A sample computed more than max(Ts, 1 ms) after its due time is a late tick. Counted per
+  // sample, so a starved scheduler that catches up in few long passes reports all it missed.
+  const double late_after = std::max(Ts, 1e-3);
+  const long on_time_from = static_cast<long>(std::floor((elapsed - late_after) / Ts)) + 1;
+  if (on_time_from > before) {
+    const long late = std::min(due, on_time_from) - before;
+    s.late_ticks_ += late;
+    metrics_.late_ticks += late;
   }
   const auto& rig = s.run_->rig();
   while (loop.samples_done() < due) {
@@ -365,7 +367,10 @@ void SessionManager::add_event(LabSession& s, json event) {
 void SessionManager::send_frame(LabSession& s, clock_type::time_point now) {
   const auto period = std::chrono::duration_cast<clock_type::duration>(
       std::chrono::duration<double>(1.0 / options_.frame_rate_hz));
-  s.next_frame_ = now + period;
+  // On a fixed schedule (a late pass does not push the next frames back), but never more than
+  // one frame behind: after a stall the next frame is one period from now.
+  s.next_frame_ += period;
+  if (s.next_frame_ < now) s.next_frame_ = now + period;
   if (!s.pending_events_.empty()) {
     json msg = {{"type", "events"}, {"events", s.pending_events_}};
     s.pending_events_ = json::array();

@@ -898,7 +898,10 @@ class SqliteStore final : public Store {
       std::lock_guard lock(reader_->mutex);
       auto s = reader_->db.cached("PRAGMA integrity_check");
       std::string out;
-      while (s->step()) out += (out.empty() ? "" : "\n") + s->text(0);
+      while (s->step()) {
+        if (!out.empty()) out += '\n';
+        out += s->text(0);
+      }
       return out;
     });
   }

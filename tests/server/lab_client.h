@@ -60,7 +60,8 @@ class HttpClient {
       req.body() = body;
       req.prepare_payload();
     }
-    http::write(stream, req);
+    beast::error_code write_error;
+    http::write(stream, req, write_error);   // a refused body may be cut short: read the answer anyway
     beast::flat_buffer buffer;
     http::response_parser<http::string_body> parser;
     parser.body_limit(1ull << 30);

@@ -436,6 +436,21 @@ TEST(ServerLimits, IdleSessionsStopAndOversizedWebSocketMessagesClose) {
   EXPECT_NE(st["reason"].get<std::string>().find("idle"), std::string::npos) << st.dump();
 }
 
+TEST_F(ServerTest, PresetsListParametersSimulationParametersAndPaperDesigns) {
+  HttpClient c = client("ana", "ana-password");
+  auto r = c.get("/api/presets");
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json body = r.js();
+  ASSERT_EQ(body["presets"].size(), 3u);
+  for (const auto& p : body["presets"]) {
+    EXPECT_FALSE(p["parameters"].empty()) << p["preset"];
+    EXPECT_FALSE(p["simulation_parameters"].empty()) << p["preset"];
+    EXPECT_FALSE(p["designs"].empty()) << p["preset"];
+    for (const auto& q : p["parameters"]) EXPECT_TRUE(q["unit"].is_string() && q["min"].is_number());
+  }
+  EXPECT_EQ(body["max_session_s"], server->options.max_session_s);
+}
+
 TEST_F(ServerTest, HealthMetricsAndStaticFiles) {
   HttpClient c(server->port());
   auto h = c.get("/healthz");

@@ -4,8 +4,8 @@
 // Pacing. Scheduler threads (options.scheduler_threads) wake every millisecond; at each pass a
 // running session computes every sample whose time has come (sample k is due at
 // t0 + k·Ts of running time), so a late pass catches up without skipping a sample and a sample
-// time under 1 ms is computed in bursts of at most one millisecond. A pass that finds a session
-// more than max(Ts, 1 ms) behind its oldest due sample counts one late tick for it.
+// time under 1 ms is computed in bursts of at most one millisecond. A sample computed more than
+// max(Ts, 1 ms) after its due time counts one late tick (per run and in /metrics).
 //
 // Streaming. At the frame rate (default 50/s) every sample since the last frame goes, as one
 // binary frame, to every viewer (docs/streaming.md); events go as JSON text messages just before

@@ -104,9 +104,9 @@ struct RunDetail {
 struct RunQuery {
   std::optional<std::int64_t> owner_id;   // absent: every owner
   std::optional<std::string> preset, controller_type, outcome;
-  std::optional<std::int64_t> started_after_ms, started_before_ms;
+  std::optional<std::int64_t> started_after_ms, started_before_ms;   // after ≤ started < before
   // "started_at" | "id" | "preset" | "outcome" | "controller_type" | one metric name of
-  // EXPERIMENT.md ("iae", "settling_time_s", ...): anything else is rejected by the caller.
+  // EXPERIMENT.md ("iae", "settling_time_s", ...): anything else throws StoreError naming it.
   std::string sort = "started_at";
   bool descending = true;
   std::int64_t limit = 50;                // 1..1000
@@ -136,7 +136,8 @@ class Store {
   virtual std::optional<Token> find_token(const std::string& token_hash, std::int64_t now_ms) = 0;
   virtual void delete_token(const std::string& token_hash) = 0;
 
-  // runs
+  // runs. Chunks, changes, progress and the finish are accepted only while the run is
+  // "running"; chunk n+1 must start where chunk n ended (StoreError otherwise).
   virtual std::int64_t create_run(const RunStart& start) = 0;
   virtual void append_trace_chunk(std::int64_t run_id, const TraceChunk& chunk) = 0;
   virtual void add_change(std::int64_t run_id, const RunChange& change) = 0;
