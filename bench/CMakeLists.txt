@@ -3,3 +3,16 @@ find_package(benchmark REQUIRED)
 add_executable(sim_benchmark sim_benchmark.cpp)
 target_compile_definitions(sim_benchmark PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(sim_benchmark PRIVATE maglev_sim benchmark::benchmark maglev_warnings)
+
+# Load generator for the lab server (a client: Boost.Beast, not the server library); see
+# bench/RESULTS-server.md for how it is run.
+find_package(Boost 1.81 REQUIRED COMPONENTS system)
+find_package(Threads REQUIRED)
+add_executable(load_generator load_generator.cpp)
+target_compile_definitions(load_generator PRIVATE BOOST_BEAST_USE_STD_STRING_VIEW)
+target_link_libraries(load_generator PRIVATE Boost::system Threads::Threads nlohmann_json::nlohmann_json maglev_warnings)
+
+# The SQLite store: saving a run and listing runs among 100,000 (Google Benchmark).
+add_executable(store_benchmark store_benchmark.cpp)
+target_compile_definitions(store_benchmark PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(store_benchmark PRIVATE maglev_server benchmark::benchmark maglev_warnings)

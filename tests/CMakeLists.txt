@@ -26,3 +26,14 @@ target_compile_definitions(server_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOU
 target_link_libraries(server_tests PRIVATE maglev_server GTest::gtest_main maglev_warnings)
 add_dependencies(server_tests maglev-lab)
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")
+
+# Browser tests (tests/web): Debian's chromium driven by playwright-core against the real server
+# on a loopback port. In the release tree only (the sanitizer tree would run the same page
+# against a slower server); ./lab test builds web/dist and installs chromium first.
+find_program(NODE_EXECUTABLE node)
+if(NODE_EXECUTABLE AND NOT MAGLEV_SANITIZE)
+  add_test(NAME web_browser_tests COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/web/browser.test.mjs
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(web_browser_tests PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE ENVIRONMENT
+    "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
+endif()

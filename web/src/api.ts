@@ -1,0 +1,80 @@
+// Thin fetch wrapper: relative URLs, the HttpOnly session cookie (same-origin), JSON errors.
+
+export interface Issue { path: string; value?: unknown; message: string }
+
+export class ApiError extends Error {
+  status: number;
+  issues: Issue[];
+  constructor(status: number, message: string, issues: Issue[] = []) {
+    super(message);
+    this.status = status;
+    this.issues = issues;
+  }
+}
+
+export async function api<T = any>(method: string, url: string, body?: unknown): Promise<T> {
+  const init: RequestInit = { method, credentials: 'same-origin', headers: {} };
+  if (body !== undefined) {
+    (init.headers as Record<string, string>)['Content-Type'] = 'application/json';
+    init.body = JSON.stringify(body);
+  }
+  let res: Response;
+  try {
+    res = await fetch(url, init);
+  } catch (e) {
+    throw new ApiError(0, 'the server cannot be reached');
+  }
+  const text = await res.text();
+  let data: any = null;
+  if (text) {
+    try { data = JSON.parse(text); } catch { data = text; }
+  }
+  if (!res.ok) {
+    const msg = data && typeof data === 'object' && typeof data.error === 'string' ? data.error : `${res.status} ${res.statusText}`;
+    const issues = data && Array.isArray(data.issues) ? (data.issues as Issue[]) : [];
+    throw new ApiError(res.status, msg, issues);
+  }
+  return data as T;
+}
+
+export interface User { id: number; username: string; role: string }
+
+export interface ParamSpec { name: string; value: number; unit: string; min: number; max: number; description: string }
+export interface SimParamSpec { name: string; min: number; max: number; description: string }
+export interface Design { type: string; name: string; parameters: Record<string, unknown>; source?: string }
+export interface Preset {
+  preset: string;
+  operating_gap_m: number;
+  parameters: ParamSpec[];
+  simulation_parameters: SimParamSpec[];
+  designs: Design[];
+  input?: { min: number; max: number; unit: string };
+}
+export interface PresetsResponse {
+  presets: Preset[];
+  min_sample_time_s: number;
+  max_sample_time_s: number;
+  max_session_s: number;
+}
+
+export interface RunSummary {
+  id: number;
+  owner?: string;
+  preset: string;
+  controller_type: string;
+  outcome: string;
+  reason?: string;
+  sample_time_s: number;
+  samples_planned: number;
+  samples_done: number;
+  late_ticks?: number;
+  started_at_ms: number;
+  ended_at_ms?: number;
+  metrics?: Record<string, number | null>;
+}
+export interface RunDetail extends RunSummary {
+  document: any;
+  columns: string[];
+  changes: { sample: number; at_ms?: number; change: any }[];
+}
+export interface Trace { rows: number; columns: string[]; data: Record<string, number[]> }

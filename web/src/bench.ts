@@ -1,0 +1,513 @@
+// The lab bench: rig, controller, reference, timing; run; live plots, live changes, metrics.
+import { api, ApiError, type Design, type Preset, type PresetsResponse } from './api';
+import { Field, showIssues, clearErrors, type FieldSpec } from './fields';
+import { el, esc, fmt, INPUT_UNIT, PRESET_LABEL } from './format';
+import { metricsTable } from './metrics';
+import { REF_TYPES, referenceSpecs, parseSteps, type Travel } from './reference';
+import { schematic } from './schematic';
+import { resetStats, TraceView, type LabStats } from './traceview';
+
+const INITIAL_GAP: Record<string, number> = { 'cauca-lowcost': 0.008, 'ecp-730': 0.005, 'quanser-maglev': 0.009 };
+const ENUMS: Record<string, string[]> = {
+  error_unit: ['m', 'cm', 'mm'],
+  derivative_on: ['error', 'measurement'],
+  anti_windup: ['clamping', 'back-calculation', 'none'],
+  reference_form: ['equilibrium', 'error'],
+};
+
+function setPath(obj: any, path: string, v: unknown) {
+  const parts = path.split('.');
+  let o = obj;
+  for (let i = 0; i < parts.length - 1; i++) o = o[parts[i]] ??= {};
+  o[parts[parts.length - 1]] = v;
+}
+
+export class Bench {
+  private root: HTMLElement;
+  private P: PresetsResponse;
+  private preset!: Preset;
+  private design!: Design;
+  private plantFields: Field[] = [];
+  private ctrlFields: Field[] = [];
+  private refFields: Field[] = [];
+  private timeFields: Field[] = [];
+  private refType = 'constant';
+  private form!: HTMLFormElement;
+  private els: Record<string, HTMLElement> = {};
+  private view: TraceView | null = null;
+  private ws: WebSocket | null = null;
+  private session: any = null;
+  private stats: LabStats = resetStats();
+  private liveFields: Field[] = [];
+  private running = false;
+  onRunEnded?: () => void;
+
+  constructor(root: HTMLElement, presets: PresetsResponse) {
+    this.root = root;
+    this.P = presets;
+    this.build();
+    this.selectPreset(presets.presets[0].preset);
+  }
+
+  // ---------- setup form ----------
+
+  private build() {
+    this.root.innerHTML = `
+      <form class="setup" novalidate aria-label="Experiment setup">
+        <fieldset class="rig"><legend>1 · Rig</legend>
+          <div class="preset-choice" role="radiogroup" aria-label="Simulated rig"></div>
+          <div class="rig-body"><div class="schematic"></div>
+            <details class="plant-params"><summary>Plant parameters (true plant; change to model error)</summary><div class="plant-fields grid2"></div></details>
+          </div>
+          <div class="form-error group-err" data-path-group="plant" role="alert"></div>
+        </fieldset>
+        <fieldset class="ctrl"><legend>2 · Controller</legend>
+          <div class="field"><label for="design">Controller (paper design)</label><select id="design" name="design"></select>
+          <div class="hint design-src"></div></div>
+          <div class="ctrl-fields grid2"></div>
+          <div class="form-error group-err" data-path-group="controller" role="alert"></div>
+        </fieldset>
+        <fieldset class="ref"><legend>3 · Reference</legend>
+          <div class="field"><label for="reftype">Reference type</label><select id="reftype" name="reftype">${REF_TYPES.map((t) => `<option>${t}</option>`).join('')}</select></div>
+          <div class="ref-fields grid2"></div>
+          <div class="form-error group-err" data-path-group="reference" role="alert"></div>
+        </fieldset>
+        <fieldset class="timing"><legend>4 · Timing and start</legend><div class="time-fields grid2"></div></fieldset>
+        <div class="form-error" role="alert"></div>
+        <div class="actions"><button type="submit" class="primary" id="run-btn">Run experiment</button>
+          <details class="doc-preview"><summary>Experiment document</summary><pre></pre></details></div>
+      </form>
+      <section class="live" aria-label="Live run">
+        <div class="toolbar">
+          <span class="status" id="run-status" aria-live="polite">Set up an experiment and run it.</span>
+          <span class="counts" id="run-counts"></span>
+          <span class="spacer"></span>
+          <label for="win">Window</label>
+          <select id="win"><option value="2">2 s</option><option value="5">5 s</option><option value="10" selected>10 s</option><option value="30">30 s</option><option value="60">60 s</option></select>
+          <button type="button" id="follow-btn" disabled aria-pressed="false">Pause view</button>
+          <button type="button" id="pause-btn" disabled>Pause run</button>
+          <button type="button" id="stop-btn" class="danger" disabled>Stop</button>
+        </div>
+        <p class="hint view-hint">Drag across a plot to zoom in time (the run goes on); double-click to follow live again.</p>
+        <div class="plots" id="live-plots" data-samples-received="0"><div class="empty">No run yet.</div></div>
+        <div class="below">
+          <section class="changes" aria-label="Live changes" hidden>
+            <h3>Change while it runs</h3>
+            <form class="change-ref" novalidate><div class="cr-fields"></div><button type="submit">Apply setpoint</button></form>
+            <form class="change-gains" novalidate><div class="cg-fields grid2"></div><button type="submit">Apply gains</button></form>
+            <div class="change-error form-error" role="alert"></div>
+            <ol class="event-log" aria-label="Events"></ol>
+          </section>
+          <section class="metrics" aria-label="Metrics" hidden><h3>Metrics</h3><div class="metrics-body"></div></section>
+        </div>
+      </section>`;
+    const q = <T extends HTMLElement>(s: string) => this.root.querySelector(s) as T;
+    this.form = q('form.setup');
+    for (const [k, s] of Object.entries({
+      presets: '.preset-choice', schematic: '.schematic', plant: '.plant-fields', design: '#design', designSrc: '.design-src',
+      ctrl: '.ctrl-fields', reftype: '#reftype', ref: '.ref-fields', time: '.time-fields', formError: 'form.setup .form-error',
+      doc: '.doc-preview pre', status: '#run-status', counts: '#run-counts', plots: '#live-plots', follow: '#follow-btn',
+      pause: '#pause-btn', stop: '#stop-btn', win: '#win', changes: '.changes', cr: '.cr-fields', cg: '.cg-fields',
+      changeError: '.change-error', log: '.event-log', metrics: '.metrics', metricsBody: '.metrics-body', run: '#run-btn',
+    })) this.els[k] = q(s);
+
+    for (const p of this.P.presets) {
+      const id = `preset-${p.preset}`;
+      const lab = el('label', { class: 'preset', for: id });
+      const r = el('input', { type: 'radio', name: 'preset', id, value: p.preset });
+      lab.append(r, el('span', {}, PRESET_LABEL[p.preset] ?? p.preset));
+      r.addEventListener('change', () => r.checked && this.selectPreset(p.preset));
+      this.els.presets.append(lab);
+    }
+    this.els.design.addEventListener('change', () => this.selectDesign(Number((this.els.design as HTMLSelectElement).value)));
+    this.els.reftype.addEventListener('change', () => this.selectRefType((this.els.reftype as HTMLSelectElement).value));
+    this.form.addEventListener('submit', (e) => { e.preventDefault(); void this.run(); });
+    this.form.addEventListener('input', () => this.updatePreview());
+    this.els.win.addEventListener('change', () => this.view?.setWindow(Number((this.els.win as HTMLSelectElement).value)));
+    this.els.follow.addEventListener('click', () => this.view && this.view.setFollow(!this.view.follow));
+    this.els.stop.addEventListener('click', () => void this.control('stop'));
+    this.els.pause.addEventListener('click', () => void this.control(this.session?.state === 'paused' ? 'resume' : 'pause'));
+    q<HTMLFormElement>('form.change-ref').addEventListener('submit', (e) => { e.preventDefault(); void this.changeRef(); });
+    q<HTMLFormElement>('form.change-gains').addEventListener('submit', (e) => { e.preventDefault(); void this.changeGains(); });
+  }
+
+  private travel(): Travel {
+    const get = (n: string) => {
+      const f = this.plantFields.find((x) => x.spec.path === `plant.parameters.${n}`);
+      const v = f ? Number(f.raw()) : NaN;
+      return Number.isFinite(v) ? v : this.preset.parameters.find((p) => p.name === n)?.value ?? NaN;
+    };
+    return { min: get('gap_min_m'), max: get('gap_max_m'), op: this.preset.operating_gap_m };
+  }
+
+  selectPreset(name: string) {
+    this.preset = this.P.presets.find((p) => p.preset === name)!;
+    (this.root.querySelector(`#preset-${name}`) as HTMLInputElement).checked = true;
+    this.els.schematic.innerHTML = schematic(name);
+    this.plantFields = this.preset.parameters.map((p) => new Field({
+      path: `plant.parameters.${p.name}`, label: p.name, unit: p.unit, kind: 'number', value: String(p.value), min: p.min, max: p.max,
+      hint: `${p.description}; ${fmt(p.min)} … ${fmt(p.max)}`,
+    }));
+    for (const s of this.preset.simulation_parameters ?? []) {
+      this.plantFields.push(new Field({
+        path: `plant.parameters.${s.name}`, label: s.name, kind: 'number', value: '', min: s.min, max: s.max, optional: true,
+        hint: `${s.description}; ${fmt(s.min)} … ${fmt(s.max)} (empty: the rig's default)`,
+      }));
+    }
+    this.els.plant.replaceChildren(...this.plantFields.map((f) => f.wrap));
+    const sel = this.els.design as HTMLSelectElement;
+    sel.replaceChildren(...this.preset.designs.map((d, i) => el('option', { value: String(i) }, `${d.type} — ${d.name}`)));
+    this.selectDesign(0);
+    this.selectRefType(this.refType);
+    this.buildTimeFields();
+    this.updatePreview();
+  }
+
+  private selectDesign(i: number) {
+    this.design = this.preset.designs[i];
+    (this.els.design as HTMLSelectElement).value = String(i);
+    this.els.designSrc.textContent = this.design.source ? `From ${this.design.source}. Edit any gain to override it.` : '';
+    this.ctrlFields = Object.entries(this.design.parameters).map(([k, v]) => new Field(this.paramSpec(k, v)));
+    this.els.ctrl.replaceChildren(...this.ctrlFields.map((f) => f.wrap));
+    this.updatePreview();
+  }
+
+  private paramSpec(k: string, v: unknown, prefix = 'controller.parameters.'): FieldSpec {
+    const path = prefix + k;
+    const unit = k.endsWith('_s') ? 's' : k.endsWith('_m') ? 'm' : k.endsWith('_m_per_s') ? 'm/s' : k.endsWith('_rad_s') ? 'rad/s' : undefined;
+    if (typeof v === 'number') return { path, label: k, unit, kind: 'number', value: String(v) };
+    if (typeof v === 'string') return ENUMS[k] ? { path, label: k, kind: 'select', value: v, options: ENUMS[k] } : { path, label: k, kind: 'text', value: v };
+    return { path, label: k, kind: 'json', value: JSON.stringify(v), hint: 'JSON, e.g. a list of numbers' };
+  }
+
+  private selectRefType(t: string) {
+    this.refType = t;
+    (this.els.reftype as HTMLSelectElement).value = t;
+    this.refFields = referenceSpecs(t, this.travel()).map((s) => new Field(s));
+    this.els.ref.replaceChildren(...this.refFields.map((f) => f.wrap));
+    this.updatePreview();
+  }
+
+  private buildTimeFields() {
+    const tr = this.travel();
+    const old = new Map(this.timeFields.map((f) => [f.spec.path, f.raw()]));
+    this.timeFields = [
+      new Field({ path: 'sample_time_s', label: 'Sample time', unit: 's', kind: 'number', value: old.get('sample_time_s') ?? '0.001',
+        min: this.P.min_sample_time_s, max: this.P.max_sample_time_s, hint: `${fmt(this.P.min_sample_time_s)} … ${fmt(this.P.max_sample_time_s)} s` }),
+      new Field({ path: 'duration_s', label: 'Duration', unit: 's', kind: 'number', value: old.get('duration_s') ?? '5', gt: 0, max: this.P.max_session_s,
+        hint: `at most ${fmt(this.P.max_session_s)} s, at least one sample`,
+        check: (v) => { const ts = Number(this.timeFields[0].raw()); return Number.isFinite(ts) && (v as number) < ts ? 'must be at least one sample time' : null; } }),
+      new Field({ path: 'plant.initial_state.gap_m', label: 'Initial gap', unit: 'm', kind: 'number', value: String(INITIAL_GAP[this.preset.preset] ?? tr.op),
+        min: tr.min, max: tr.max, optional: true, hint: `within the travel ${tr.min} … ${tr.max} m; empty: at rest on the stop` }),
+      new Field({ path: 'plant.seed', label: 'Seed', kind: 'integer', value: old.get('plant.seed') ?? '0', min: 0, hint: 'integer ≥ 0 (noise)' }),
+      new Field({ path: 'name', label: 'Name', kind: 'text', value: '', optional: true, hint: 'optional, kept with the run' }),
+    ];
+    this.els.time.replaceChildren(...this.timeFields.map((f) => f.wrap));
+  }
+
+  private allFields(): Field[] {
+    return [...this.plantFields, ...this.ctrlFields, ...this.refFields, ...this.timeFields];
+  }
+
+  /** Validates every field; returns the document or null (errors shown, first invalid field focused). */
+  private buildDoc(show = true): any | null {
+    const bad: Field[] = [];
+    const doc: any = { plant: { preset: this.preset.preset }, controller: { type: this.design.type, from_paper: this.design.name }, reference: { type: this.refType } };
+    for (const f of this.plantFields) {
+      let v: unknown;
+      try { v = f.parse(); } catch (e) { bad.push(f); if (show) f.setError((e as Error).message); continue; }
+      const spec = this.preset.parameters.find((p) => `plant.parameters.${p.name}` === f.spec.path);
+      if (v === undefined || (spec && v === spec.value)) continue;
+      setPath(doc, f.spec.path, v);
+    }
+    for (const f of this.ctrlFields) {
+      let v: unknown;
+      try { v = f.parse(); } catch (e) { bad.push(f); if (show) f.setError((e as Error).message); continue; }
+      const k = f.spec.path.slice('controller.parameters.'.length);
+      if (JSON.stringify(v) !== JSON.stringify(this.design.parameters[k])) setPath(doc, f.spec.path, v);
+    }
+    for (const f of [...this.refFields, ...this.timeFields]) {
+      let v: unknown;
+      try { v = f.parse(); } catch (e) { bad.push(f); if (show) f.setError((e as Error).message); continue; }
+      if (v === undefined) continue;
+      if (f.spec.path === 'reference.steps') v = parseSteps(String(v));
+      setPath(doc, f.spec.path, v);
+    }
+    if (bad.length) {
+      if (show) {
+        bad[0].input.focus();
+        this.els.formError.textContent = `${bad.length} field${bad.length > 1 ? 's need' : ' needs'} a fix before the run: ${bad.map((f) => f.spec.label).join(', ')}.`;
+      }
+      return null;
+    }
+    if (show) this.els.formError.textContent = '';
+    return doc;
+  }
+
+  private updatePreview() {
+    const doc = this.buildDoc(false);
+    (this.els.doc as HTMLElement).textContent = doc ? JSON.stringify(doc, null, 2) : '(fix the fields marked in red)';
+  }
+
+  // ---------- run ----------
+
+  async run() {
+    if (this.running) return;
+    clearErrors(this.allFields());
+    this.els.formError.textContent = '';
+    this.form.querySelectorAll('[data-path-group]').forEach((g) => (g.textContent = ''));
+    const doc = this.buildDoc(true);
+    if (!doc) return;
+    this.running = true;
+    this.els.plots.dataset.state = 'creating';
+    (this.els.run as HTMLButtonElement).disabled = true;
+    this.setStatus('Creating the session…');
+    try {
+      this.session = await api('POST', '/api/sessions', doc);
+    } catch (e) {
+      this.running = false;
+      this.els.plots.dataset.state = 'refused';
+      (this.els.run as HTMLButtonElement).disabled = false;
+      this.setStatus('Not started.');
+      if (e instanceof ApiError) {
+        // an issue naming a field goes next to it; one naming a group (e.g. "controller.parameters") to its section
+        const rest = showIssues(this.allFields(), e.issues).filter((is) => {
+          const g = [...this.form.querySelectorAll<HTMLElement>('[data-path-group]')].find((x) => is.path === x.dataset.pathGroup || is.path.startsWith(x.dataset.pathGroup + '.'));
+          if (!g) return true;
+          g.textContent = `${g.textContent ? g.textContent + ' ' : ''}${is.path}: ${is.message}`;
+          g.scrollIntoView({ block: 'nearest' });
+          return false;
+        });
+        this.els.formError.textContent = e.issues.length && !rest.length ? `The server refused the experiment: see the marked section${e.issues.length > 1 ? 's' : ''}.` : e.message;
+      } else this.els.formError.textContent = String(e);
+      return;
+    }
+    this.startStream(this.session);
+  }
+
+  private startStream(s: any) {
+    this.ws?.close();
+    this.view?.destroy();
+    this.view = null;
+    this.stats = resetStats();
+    this.stats.runId = s.run_id;
+    this.els.metrics.hidden = true;
+    this.els.log.replaceChildren();
+    this.buildLiveFields(s);
+    this.els.changes.hidden = false;
+    this.els.plots.dataset.samplesReceived = '0';
+    this.els.plots.dataset.runId = String(s.run_id);
+    this.els.plots.dataset.state = 'created';
+    const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
+    const ws = new WebSocket(`${proto}//${location.host}/api/sessions/${s.id}/stream`);
+    ws.binaryType = 'arraybuffer';
+    this.ws = ws;
+    let started = false;
+    ws.onmessage = (m) => {
+      if (typeof m.data === 'string') {
+        const msg = JSON.parse(m.data);
+        if (msg.type === 'hello') {
+          this.onHello(msg);
+          if (!started && msg.state === 'created') {
+            started = true;
+            api('POST', `/api/sessions/${s.id}/start`).then(() => this.setState('running')).catch((e) => this.setStatus(`Could not start: ${e.message}`));
+          }
+        } else if (msg.type === 'events') for (const ev of msg.events) this.onEvent(ev);
+      } else this.onFrame(m.data as ArrayBuffer);
+    };
+    ws.onclose = () => {
+      if (this.ws === ws) this.ws = null;
+      if (this.running) void this.finish(null);
+    };
+    ws.onerror = () => this.setStatus('The stream was interrupted; the run goes on and is stored on the server.');
+  }
+
+  private onHello(h: any) {
+    const presetUnit = INPUT_UNIT[this.preset.preset] ?? '';
+    this.view = new TraceView(this.els.plots, h.columns, h.sample_time_s, h.samples_total, presetUnit, h.output_min, h.output_max, this.stats);
+    this.view.live = true;
+    this.view.windowS = Number((this.els.win as HTMLSelectElement).value);
+    this.view.onModeChange = () => this.updateFollowBtn();
+    this.session.samples_total = h.samples_total;
+    this.session.sample_time_s = h.sample_time_s;
+    (this.els.follow as HTMLButtonElement).disabled = false;
+    (this.els.stop as HTMLButtonElement).disabled = false;
+    (this.els.pause as HTMLButtonElement).disabled = false;
+    this.updateFollowBtn();
+    this.setState(h.state);
+  }
+
+  private onFrame(buf: ArrayBuffer) {
+    const dv = new DataView(buf);
+    if (dv.getUint32(0, true) !== 0x31464c4d || !this.view) return;
+    const C = dv.getUint32(4, true);
+    const first = Number(dv.getBigUint64(8, true));
+    const N = dv.getUint32(16, true);
+    const dropped = dv.getUint32(20, true);
+    const rows = new Float64Array(buf, 24, N * C);
+    const st = this.stats;
+    if (st.firstSample < 0) st.firstSample = first;
+    st.framesReceived++;
+    st.samplesReceived += N;
+    st.framesDropped = dropped;
+    st.lastFrameSample = first + N - 1;
+    if (N > 0) st.frameLog.push([performance.now(), rows[(N - 1) * C]]);
+    if (st.frameLog.length > 20000) st.frameLog.splice(0, 5000);
+    this.view.append(rows, first, N);
+    this.els.plots.dataset.samplesReceived = String(st.samplesReceived);
+    this.updateCounts();
+  }
+
+  private updateCounts() {
+    const st = this.stats;
+    const tot = this.session?.samples_total ?? 0;
+    const t = this.view ? this.view.lastT() : 0;
+    this.els.counts.textContent = `t = ${t.toFixed(2)} s · ${st.samplesReceived} / ${tot} samples` + (st.framesDropped ? ` · ${st.framesDropped} frames dropped (the stored trace is complete)` : '');
+  }
+
+  private onEvent(ev: any) {
+    this.stats.events.push(ev);
+    const t = Number(ev.t_s ?? (ev.sample ?? 0) * (this.session?.sample_time_s ?? 0.001));
+    let label: string = ev.event;
+    if (ev.event === 'changed') label = changeLabel(ev.change);
+    if (ev.event === 'contact') label = 'contact';
+    if (ev.event === 'saturation') label = 'saturated';
+    if (['changed', 'contact', 'saturation'].includes(ev.event)) this.view?.addMarker({ t, kind: ev.event, label });
+    const li = el('li', { class: `ev-${ev.event}` });
+    li.innerHTML = `<span class="t">${t.toFixed(3)} s</span> <b>${esc(ev.event)}</b> ${ev.event === 'changed' ? esc(label) : ev.event === 'stopped' ? esc(`${ev.outcome ?? ''} ${ev.reason ?? ''}`) : ev.event === 'contact' && ev.contact_events !== undefined ? `#${ev.contact_events}` : ''}`;
+    this.els.log.prepend(li);
+    while (this.els.log.children.length > 200) this.els.log.lastElementChild?.remove();
+    if (ev.event === 'paused') this.setState('paused');
+    if (ev.event === 'resumed' || ev.event === 'started') this.setState('running');
+    if (ev.event === 'stopped') void this.finish(ev);
+  }
+
+  private setState(state: string) {
+    if (this.session) this.session.state = state;
+    this.stats.state = state;
+    this.els.plots.dataset.state = state;
+    (this.els.pause as HTMLButtonElement).textContent = state === 'paused' ? 'Resume run' : 'Pause run';
+    const msg: Record<string, string> = {
+      created: 'Session created; starting…', running: `Running run #${this.session?.run_id} on ${this.preset.preset}…`, paused: 'Run paused.',
+    };
+    if (msg[state]) this.setStatus(msg[state]);
+  }
+
+  private setStatus(s: string) {
+    this.els.status.textContent = s;
+  }
+
+  private updateFollowBtn() {
+    const b = this.els.follow as HTMLButtonElement;
+    const f = this.view?.follow ?? true;
+    b.textContent = f ? 'Pause view' : 'Follow live';
+    b.setAttribute('aria-pressed', String(!f));
+  }
+
+  private async control(action: 'stop' | 'pause' | 'resume') {
+    if (!this.session) return;
+    try {
+      await api('POST', `/api/sessions/${this.session.id}/${action}`);
+      if (action === 'pause') this.setState('paused');
+      if (action === 'resume') this.setState('running');
+    } catch (e) {
+      this.setStatus(`${action}: ${(e as Error).message}`);
+    }
+  }
+
+  private async finish(ev: any | null) {
+    if (!this.running) return;
+    this.running = false;
+    (this.els.run as HTMLButtonElement).disabled = false;
+    (this.els.stop as HTMLButtonElement).disabled = true;
+    (this.els.pause as HTMLButtonElement).disabled = true;
+    const id = this.session?.run_id;
+    let metrics = ev?.metrics;
+    let outcome = ev?.outcome;
+    try {
+      const run = await api('GET', `/api/runs/${id}`);
+      metrics = run.metrics ?? metrics;
+      outcome = run.outcome ?? outcome;
+    } catch { /* the stopped event's metrics stand */ }
+    this.setState(outcome ?? 'stopped');
+    this.stats.state = 'ended';
+    this.els.plots.dataset.state = 'ended';
+    this.setStatus(`Run #${id} ${outcome ?? 'ended'}${ev?.reason ? ` (${ev.reason})` : ''}: ${this.stats.samplesReceived} samples received.`);
+    this.els.changes.hidden = true;
+    this.els.metrics.hidden = false;
+    this.els.metricsBody.replaceChildren(metricsTable(metrics ?? {}, INPUT_UNIT[this.preset.preset] ?? ''));
+    this.onRunEnded?.();
+  }
+
+  // ---------- live changes ----------
+
+  private buildLiveFields(s: any) {
+    const tr = this.travel();
+    const ref = s.reference ?? {};
+    const cur = ref.type === 'constant' ? ref.value_m : ref.offset_m ?? ref.initial_m ?? tr.op;
+    const sp = new Field({ path: 'reference.value_m', label: ref.type === 'constant' ? 'New setpoint value_m' : 'Hold a constant setpoint value_m', unit: 'm', kind: 'number',
+      value: String(cur), min: tr.min, max: tr.max, hint: `within ${tr.min} … ${tr.max} m; takes effect at the next sample` });
+    this.els.cr.replaceChildren(sp.wrap);
+    const params = s.controller?.parameters ?? this.design.parameters;
+    const gains = Object.entries(params).filter(([k, v]) => typeof v === 'number' && !k.startsWith('output_') && k !== 'operating_gap_m');
+    const gf = gains.map(([k, v]) => new Field({ path: `controller.parameters.${k}`, label: k, kind: 'number', value: String(v) }));
+    this.els.cg.replaceChildren(...gf.map((f) => f.wrap));
+    (this.root.querySelector('form.change-gains') as HTMLElement).hidden = gf.length === 0;
+    this.liveFields = [sp, ...gf];
+  }
+
+  private async sendChange(body: any, fields: Field[]) {
+    this.els.changeError.textContent = '';
+    try {
+      await api('POST', `/api/sessions/${this.session.id}/changes`, body);
+    } catch (e) {
+      if (e instanceof ApiError) {
+        const rest = showIssues(fields, e.issues);
+        this.els.changeError.textContent = rest.length || !e.issues.length ? e.message : '';
+      } else this.els.changeError.textContent = String(e);
+    }
+  }
+
+  private async changeRef() {
+    const f = this.liveFields[0];
+    clearErrors([f]);
+    if (!f.validate()) { f.input.focus(); return; }
+    const v = f.parse() as number;
+    const body = this.session.reference?.type === 'constant' ? { reference: { value_m: v } } : { reference: { type: 'constant', value_m: v } };
+    await this.sendChange(body, [f]);
+    this.session.reference = { type: 'constant', value_m: v };
+  }
+
+  private async changeGains() {
+    const gf = this.liveFields.slice(1);
+    clearErrors(gf);
+    const params: Record<string, number> = {};
+    const old = this.session.controller?.parameters ?? {};
+    let bad: Field | null = null;
+    for (const f of gf) {
+      if (!f.validate()) { bad ??= f; continue; }
+      const k = f.spec.path.slice('controller.parameters.'.length);
+      const v = f.parse() as number;
+      if (v !== old[k]) params[k] = v;
+    }
+    if (bad) { bad.input.focus(); return; }
+    if (!Object.keys(params).length) { this.els.changeError.textContent = 'No gain changed.'; return; }
+    await this.sendChange({ controller: { parameters: params } }, gf);
+    this.session.controller = { ...(this.session.controller ?? {}), parameters: { ...old, ...params } };
+  }
+}
+
+export function changeLabel(c: any): string {
+  if (!c) return 'changed';
+  const ref = c.reference ?? (c.kind === 'reference' ? c : null);
+  if (ref && typeof ref === 'object') {
+    if (typeof ref.value_m === 'number') return `r → ${fmt(ref.value_m * 1e3, 3)} mm`;
+    return `reference → ${ref.type ?? ''}`;
+  }
+  const p = c.controller?.parameters ?? c.parameters;
+  if (p) {
+    const t = Object.entries(p).map(([k, v]) => `${k}=${typeof v === 'number' ? fmt(v) : JSON.stringify(v)}`).join(' ');
+    return t.length > 34 ? `${t.slice(0, 32)}…` : t;
+  }
+  return 'changed';
+}

@@ -1,0 +1,268 @@
+// History: the student's runs (server-side sort, filter, paging), a run's full trace, downloads, overlays.
+import uPlot from 'uplot';
+import { api, type RunDetail, type RunSummary, type Trace } from './api';
+import { changeLabel } from './bench';
+import { el, esc, fmt, INPUT_UNIT, metricText } from './format';
+import { metricsTable } from './metrics';
+import { PALETTE } from './plots';
+import { TraceView } from './traceview';
+
+const COLS: { key: string; label: string; sort?: string; metric?: string; unit?: string }[] = [
+  { key: 'id', label: 'Run', sort: 'id' },
+  { key: 'started_at', label: 'Started', sort: 'started_at' },
+  { key: 'preset', label: 'Rig', sort: 'preset' },
+  { key: 'controller_type', label: 'Controller', sort: 'controller_type' },
+  { key: 'outcome', label: 'Outcome', sort: 'outcome' },
+  { key: 'duration', label: 'Length (s)' },
+  { key: 'rmse_m', label: 'RMS error (mm)', sort: 'rmse_m', metric: 'rmse_m' },
+  { key: 'iae', label: 'IAE (mm·s)', sort: 'iae', metric: 'iae' },
+  { key: 'overshoot_pct', label: 'Overshoot (%)', sort: 'overshoot_pct', metric: 'overshoot_pct' },
+  { key: 'settling_time_s', label: 'Settling (s)', sort: 'settling_time_s', metric: 'settling_time_s' },
+  { key: 'contact_events', label: 'Contacts', sort: 'contact_events', metric: 'contact_events' },
+];
+const PAGE = 20;
+
+export class History {
+  private root: HTMLElement;
+  private sort = 'started_at';
+  private order: 'asc' | 'desc' = 'desc';
+  private offset = 0;
+  private total = 0;
+  private selected = new Set<number>();
+  private runs: RunSummary[] = [];
+  private view: TraceView | null = null;
+  private overlayPlots: uPlot[] = [];
+  private els: Record<string, HTMLElement> = {};
+
+  constructor(root: HTMLElement, presets: string[]) {
+    this.root = root;
+    root.innerHTML = `
+      <div class="filters" role="search" aria-label="Filter runs">
+        <div class="field"><label for="h-preset">Rig</label><select id="h-preset"><option value="">all</option>${presets.map((p) => `<option>${p}</option>`).join('')}</select></div>
+        <div class="field"><label for="h-outcome">Outcome</label><select id="h-outcome"><option value="">all</option>${['completed', 'stopped', 'running', 'aborted', 'fault'].map((o) => `<option>${o}</option>`).join('')}</select></div>
+        <div class="field"><label for="h-ctrl">Controller</label><select id="h-ctrl"><option value="">all</option>${['pd', 'pid', 'feedback-linearization', 'fl-pi', 'fl-switched', 'lqr-integral-observer', 'state-feedback', 'transfer-function', 'state-space', 'open-loop'].map((o) => `<option>${o}</option>`).join('')}</select></div>
+        <button type="button" id="h-refresh">Refresh</button>
+        <span class="spacer"></span>
+        <button type="button" id="h-overlay" class="primary" disabled>Overlay selected</button>
+      </div>
+      <div class="table-wrap"><table class="runs" aria-label="Your runs"><thead><tr><th scope="col"><span class="sr-only">select</span></th>${COLS.map((c) =>
+        `<th scope="col" data-key="${c.key}">${c.sort ? `<button type="button" class="sort" data-sort="${c.sort}">${c.label}<span class="arrow" aria-hidden="true"></span></button>` : c.label}</th>`).join('')}<th scope="col"><span class="sr-only">open</span></th></tr></thead><tbody></tbody></table></div>
+      <div class="pager"><button type="button" id="h-prev">← Newer</button><span id="h-page" aria-live="polite"></span><button type="button" id="h-next">Older →</button></div>
+      <div class="h-error form-error" role="alert"></div>
+      <section class="run-detail" hidden aria-label="Run"></section>`;
+    const q = (s: string) => root.querySelector(s) as HTMLElement;
+    for (const [k, s] of Object.entries({ preset: '#h-preset', outcome: '#h-outcome', ctrl: '#h-ctrl', tbody: 'tbody', page: '#h-page',
+      prev: '#h-prev', next: '#h-next', overlay: '#h-overlay', detail: '.run-detail', error: '.h-error' })) this.els[k] = q(s);
+    for (const k of ['preset', 'outcome', 'ctrl']) this.els[k].addEventListener('change', () => { this.offset = 0; void this.load(); });
+    q('#h-refresh').addEventListener('click', () => void this.load());
+    this.els.prev.addEventListener('click', () => { this.offset = Math.max(0, this.offset - PAGE); void this.load(); });
+    this.els.next.addEventListener('click', () => { this.offset += PAGE; void this.load(); });
+    this.els.overlay.addEventListener('click', () => void this.overlay());
+    root.querySelectorAll<HTMLButtonElement>('button.sort').forEach((b) => b.addEventListener('click', () => {
+      const s = b.dataset.sort!;
+      if (this.sort === s) this.order = this.order === 'asc' ? 'desc' : 'asc';
+      else { this.sort = s; this.order = ['started_at', 'id'].includes(s) ? 'desc' : 'asc'; }
+      this.offset = 0;
+      void this.load();
+    }));
+  }
+
+  async load() {
+    const p = new URLSearchParams({ sort: this.sort, order: this.order, limit: String(PAGE), offset: String(this.offset) });
+    const preset = (this.els.preset as HTMLSelectElement).value;
+    const outcome = (this.els.outcome as HTMLSelectElement).value;
+    const ctrl = (this.els.ctrl as HTMLSelectElement).value;
+    if (preset) p.set('preset', preset);
+    if (outcome) p.set('outcome', outcome);
+    if (ctrl) p.set('controller_type', ctrl);
+    this.els.error.textContent = '';
+    try {
+      const r = await api<{ runs: RunSummary[]; total: number }>('GET', `/api/runs?${p}`);
+      this.runs = r.runs;
+      this.total = r.total;
+    } catch (e) {
+      this.els.error.textContent = `Could not load the runs: ${(e as Error).message}`;
+      return;
+    }
+    this.renderTable();
+  }
+
+  private renderTable() {
+    this.root.querySelectorAll<HTMLElement>('th[data-key]').forEach((th) => {
+      const b = th.querySelector('button.sort') as HTMLButtonElement | null;
+      const active = b?.dataset.sort === this.sort;
+      th.setAttribute('aria-sort', active ? (this.order === 'asc' ? 'ascending' : 'descending') : 'none');
+      const a = th.querySelector('.arrow');
+      if (a) a.textContent = active ? (this.order === 'asc' ? ' ▲' : ' ▼') : '';
+    });
+    const tb = this.els.tbody;
+    tb.replaceChildren();
+    if (!this.runs.length) {
+      const tr = el('tr');
+      tr.append(el('td', { colspan: String(COLS.length + 2), class: 'empty' }, 'No runs match. Run an experiment on the lab bench.'));
+      tb.append(tr);
+    }
+    for (const r of this.runs) {
+      const tr = el('tr');
+      tr.dataset.runId = String(r.id);
+      const cb = el('input', { type: 'checkbox', 'aria-label': `Select run ${r.id} for overlay` });
+      cb.checked = this.selected.has(r.id);
+      cb.addEventListener('change', () => { cb.checked ? this.selected.add(r.id) : this.selected.delete(r.id); this.updateOverlayBtn(); });
+      const td0 = el('td');
+      td0.append(cb);
+      tr.append(td0);
+      for (const c of COLS) {
+        let text: string;
+        if (c.metric) text = metricText(c.metric, r.metrics?.[c.metric] ?? null);
+        else if (c.key === 'started_at') text = new Date(r.started_at_ms).toLocaleString();
+        else if (c.key === 'duration') text = fmt(r.samples_done * r.sample_time_s, 4);
+        else text = String((r as any)[c.key] ?? '');
+        const td = el('td', { class: c.metric || c.key === 'duration' || c.key === 'id' ? 'num' : '' }, text);
+        if (c.key === 'outcome') td.className = `outcome ${r.outcome}`;
+        tr.append(td);
+      }
+      const ob = el('button', { type: 'button', class: 'open' }, 'Open');
+      ob.setAttribute('aria-label', `Open run ${r.id}`);
+      ob.addEventListener('click', () => void this.open(r.id));
+      const td = el('td');
+      td.append(ob);
+      tr.append(td);
+      tb.append(tr);
+    }
+    const from = this.total ? this.offset + 1 : 0;
+    this.els.page.textContent = `${from}–${this.offset + this.runs.length} of ${this.total}`;
+    (this.els.prev as HTMLButtonElement).disabled = this.offset === 0;
+    (this.els.next as HTMLButtonElement).disabled = this.offset + this.runs.length >= this.total;
+    this.updateOverlayBtn();
+  }
+
+  private updateOverlayBtn() {
+    const b = this.els.overlay as HTMLButtonElement;
+    b.disabled = this.selected.size < 2;
+    b.textContent = `Overlay selected (${this.selected.size})`;
+  }
+
+  private clearDetail() {
+    this.view?.destroy();
+    this.view = null;
+    for (const u of this.overlayPlots) u.destroy();
+    this.overlayPlots = [];
+  }
+
+  async open(id: number) {
+    this.clearDetail();
+    const d = this.els.detail;
+    d.hidden = false;
+    d.innerHTML = `<p class="status">Loading run #${id}…</p>`;
+    let run: RunDetail, trace: Trace;
+    try {
+      [run, trace] = await Promise.all([api<RunDetail>('GET', `/api/runs/${id}`), api<Trace>('GET', `/api/runs/${id}/trace.json`)]);
+    } catch (e) {
+      d.innerHTML = `<p class="form-error">Could not load run #${id}: ${esc((e as Error).message)}</p>`;
+      return;
+    }
+    const unit = INPUT_UNIT[run.preset] ?? '';
+    d.innerHTML = `
+      <div class="detail-head"><h2 tabindex="-1">Run #${run.id} · ${esc(run.preset)} · ${esc(run.controller_type)} · <span class="outcome ${esc(run.outcome)}">${esc(run.outcome)}</span></h2>
+        <div class="downloads">
+          <a class="button" href="/api/runs/${run.id}/trace.csv" download="run-${run.id}-trace.csv">Download CSV</a>
+          <a class="button" href="/api/runs/${run.id}/trace.json" download="run-${run.id}-trace.json">Download trace JSON</a>
+          <a class="button" href="/api/runs/${run.id}" download="run-${run.id}.json">Download run JSON</a>
+          <button type="button" class="close">Close</button>
+        </div></div>
+      <p class="hint">${trace.rows} samples at Ts = ${fmt(run.sample_time_s)} s${run.document?.name ? ` · ${esc(run.document.name)}` : ''}. Drag to zoom, double-click for the whole run.</p>
+      <div class="plots" data-rows="${trace.rows}"></div>
+      <div class="below"><section class="metrics"><h3>Metrics</h3></section><section class="changes-list"><h3>Live changes</h3><ol></ol>
+        <details><summary>Experiment document</summary><pre></pre></details></section></div>`;
+    d.querySelector('.close')!.addEventListener('click', () => { this.clearDetail(); d.hidden = true; });
+    const plots = d.querySelector('.plots') as HTMLElement;
+    const ctl = run.document?.controller?.parameters ?? {};
+    this.view = new TraceView(plots, trace.columns, run.sample_time_s, trace.rows, unit, ctl.output_min, ctl.output_max);
+    this.view.load(trace.data, trace.rows);
+    for (const c of run.changes ?? []) this.view.addMarker({ t: c.sample * run.sample_time_s, kind: 'changed', label: changeLabel(c.change) });
+    d.querySelector('.metrics')!.append(metricsTable(run.metrics ?? {}, unit));
+    const ol = d.querySelector('.changes-list ol')!;
+    if (!run.changes?.length) ol.append(el('li', {}, 'none'));
+    for (const c of run.changes ?? []) ol.append(el('li', {}, `${fmt(c.sample * run.sample_time_s)} s (sample ${c.sample}): ${changeLabel(c.change)}`));
+    d.querySelector('pre')!.textContent = JSON.stringify(run.document, null, 2);
+    (d.querySelector('h2') as HTMLElement).focus();
+  }
+
+  async overlay() {
+    const ids = [...this.selected].sort((a, b) => a - b);
+    this.clearDetail();
+    const d = this.els.detail;
+    d.hidden = false;
+    d.innerHTML = `<p class="status">Loading runs ${ids.join(', ')}…</p>`;
+    let traces: Trace[], runs: RunDetail[];
+    try {
+      [traces, runs] = await Promise.all([
+        Promise.all(ids.map((id) => api<Trace>('GET', `/api/runs/${id}/trace.json`))),
+        Promise.all(ids.map((id) => api<RunDetail>('GET', `/api/runs/${id}`))),
+      ]);
+    } catch (e) {
+      d.innerHTML = `<p class="form-error">Could not load the runs: ${esc((e as Error).message)}</p>`;
+      return;
+    }
+    d.innerHTML = `<div class="detail-head"><h2 tabindex="-1">Overlay of runs ${ids.map((i) => `#${i}`).join(', ')}</h2><div class="downloads"><button type="button" class="close">Close</button></div></div>
+      <p class="hint">Same time axis from each run's start; dashed: references. Drag to zoom, double-click to reset.</p>
+      <div class="plots overlay" data-runs="${ids.join(',')}"></div>
+      <table class="overlay-legend"><thead><tr><th scope="col">run</th><th scope="col">rig</th><th scope="col">controller</th><th scope="col" class="num">RMS error (mm)</th><th scope="col" class="num">IAE (mm·s)</th><th scope="col" class="num">overshoot (%)</th></tr></thead><tbody></tbody></table>`;
+    d.querySelector('.close')!.addEventListener('click', () => { this.clearDetail(); d.hidden = true; });
+    const tb = d.querySelector('.overlay-legend tbody')!;
+    runs.forEach((r, i) => {
+      const tr = el('tr');
+      tr.innerHTML = `<td><span class="swatch" style="background:${PALETTE[i % PALETTE.length]}"></span>#${r.id}</td><td>${esc(r.preset)}</td><td>${esc(r.controller_type)}</td>
+        <td class="num">${metricText('rmse_m', r.metrics?.rmse_m ?? null)}</td><td class="num">${metricText('iae', r.metrics?.iae ?? null)}</td><td class="num">${metricText('overshoot_pct', r.metrics?.overshoot_pct ?? null)}</td>`;
+      tb.append(tr);
+    });
+    // a common time grid: the finest sample time, at most 200 000 points
+    const tsMin = Math.min(...runs.map((r) => r.sample_time_s));
+    const tEnd = Math.max(...traces.map((t, i) => t.rows * runs[i].sample_time_s));
+    const dt = Math.max(tsMin, tEnd / 200000);
+    const n = Math.max(1, Math.ceil(tEnd / dt));
+    const x = new Float64Array(n);
+    for (let k = 0; k < n; k++) x[k] = k * dt;
+    const sample = (t: Trace, ts: number, col: string): (number | null)[] => {
+      const src = t.data[col];
+      const out = new Array<number | null>(n);
+      for (let k = 0; k < n; k++) {
+        const j = Math.round(x[k] / ts);
+        out[k] = src && j < t.rows ? src[j] : null;
+      }
+      return out;
+    };
+    const plotsEl = d.querySelector('.plots') as HTMLElement;
+    const width = Math.max(300, plotsEl.clientWidth - 4);
+    const sync = uPlot.sync('overlay');
+    const mk = (title: string, unit: string, scale: number, series: { label: string; color: string; dash?: number[]; data: (number | null)[] }[]) => {
+      const fig = el('figure', { class: 'plot' });
+      fig.append(el('figcaption', {}, `${title} (${unit})`));
+      plotsEl.append(fig);
+      const fmtv = (v: number) => Number((v * scale).toPrecision(4)).toString();
+      const u = new uPlot({
+        width, height: 240,
+        cursor: { sync: { key: sync.key } },
+        scales: { x: { time: false } },
+        axes: [{ label: 'time (s)', labelSize: 18, size: 36, grid: { stroke: '#e4e7ec' } },
+          { label: unit, labelSize: 18, size: 56, values: (_u, s) => s.map(fmtv), grid: { stroke: '#e4e7ec' } }],
+        series: [{ label: 't (s)', value: (_u, v) => (v == null ? '—' : v.toFixed(3)) },
+          ...series.map((s) => ({ label: s.label, stroke: s.color, dash: s.dash, width: s.dash ? 1 : 1.5, points: { show: false }, value: (_u: uPlot, v: number | null) => (v == null ? '—' : fmtv(v)) }))],
+      }, [x, ...series.map((s) => s.data)] as uPlot.AlignedData, fig);
+      this.overlayPlots.push(u);
+    };
+    mk('Gap', 'mm', 1e3, runs.flatMap((r, i) => [
+      { label: `#${r.id} gap`, color: PALETTE[i % PALETTE.length], data: sample(traces[i], r.sample_time_s, 'gap_m') },
+      { label: `#${r.id} ref`, color: PALETTE[i % PALETTE.length], dash: [5, 4], data: sample(traces[i], r.sample_time_s, 'reference_m') },
+    ]));
+    const units = new Set(runs.map((r) => INPUT_UNIT[r.preset]));
+    mk('Command', units.size === 1 ? [...units][0] : 'input unit of each rig', 1, runs.map((r, i) => (
+      { label: `#${r.id} u`, color: PALETTE[i % PALETTE.length], data: sample(traces[i], r.sample_time_s, 'command') })));
+    window.__labOverlay = { runs: ids, points: n };
+    (d.querySelector('h2') as HTMLElement).focus();
+  }
+}
+
+declare global {
+  interface Window { __labOverlay?: { runs: number[]; points: number } }
+}
