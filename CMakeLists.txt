@@ -18,6 +18,8 @@ add_library(maglev_warnings INTERFACE)
 target_compile_options(maglev_warnings INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
   -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual -Wimplicit-fallthrough
+  # GCC 12 at -O3 reports impossible overlaps in std::string concatenation (GCC bug 105651)
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>
   $<$<BOOL:${MAGLEV_WERROR}>:-Werror>)
 
 if(MAGLEV_SANITIZE)
