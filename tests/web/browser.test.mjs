@@ -153,7 +153,8 @@ async function main() {
 
     for (const preset of PRESETS) {
       await step(`3 s run on ${preset} with its paper controller: every sample plotted`, async () => {
-        await setupRun(page, { preset, design: 0, duration: 3 });
+        // the paper's own controller: seed 000's Table 4 (index 2; Tables 2 and 3 are its failures)
+        await setupRun(page, { preset, design: preset === 'cauca-lowcost' ? 2 : 0, duration: 3 });
         const lab = await runAndWait(page, 20000);
         assert.equal(lab.samplesReceived, 3000, `the page received ${lab.samplesReceived} samples of 3000`);
         assert.equal(lab.firstSample, 0, 'the first sample received must be sample 0');

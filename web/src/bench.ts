@@ -157,7 +157,11 @@ export class Bench {
     this.els.plant.replaceChildren(...this.plantFields.map((f) => f.wrap));
     const sel = this.els.design as HTMLSelectElement;
     sel.replaceChildren(...this.preset.designs.map((d, i) => el('option', { value: String(i) }, `${d.type} — ${d.name}`)));
-    this.selectDesign(0);
+    // Start from the design each paper settled on (seed 000's Table 4 levitates; Tables 2 and 3
+    // are the ones the paper shows failing), else the first listed.
+    const preferred: Record<string, string> = { 'cauca-lowcost': 'table-4', 'quanser-maglev': 'cori' };
+    const best = this.preset.designs.findIndex((d) => d.name === preferred[this.preset.preset]);
+    this.selectDesign(best >= 0 ? best : 0);
     this.selectRefType(this.refType);
     this.buildTimeFields();
     this.updatePreview();
