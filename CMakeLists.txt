@@ -20,6 +20,8 @@ target_compile_options(maglev_warnings INTERFACE
   -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual -Wimplicit-fallthrough
   # GCC 12 at -O3 reports impossible overlaps in std::string concatenation (GCC bug 105651)
   $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>
+  # and, with the sanitizers' instrumentation, uninitialized reads inside std::regex/std::function
+  $<$<AND:$<CXX_COMPILER_ID:GNU>,$<BOOL:${MAGLEV_SANITIZE}>>:-Wno-maybe-uninitialized>
   $<$<BOOL:${MAGLEV_WERROR}>:-Werror>)
 
 if(MAGLEV_SANITIZE)

@@ -2,6 +2,8 @@
 #include "maglev/server/api.h"
 
 #include "maglev/config/experiment.h"
+#include "maglev/control/lqr_integral_observer.h"
+#include "maglev/control/state_feedback.h"
 
 #include <chrono>
 #include <cmath>
@@ -267,6 +269,7 @@ const std::vector<Route>& App::routes() {
       {v::get, "/api/me", "the signed-in user"},
       {v::post, "/api/tokens", "create a Bearer token for scripts"},
       {v::get, "/api/presets", "presets with their parameters and paper designs"},
+      {v::post, "/api/controllers/preview", "a controller's resulting gains and closed-loop poles, before running"},
       {v::get, "/api/users", "list users (admin)"},
       {v::post, "/api/users", "create a user (admin)"},
       {v::post, "/api/sessions", "create a real-time session from an experiment document"},
@@ -530,6 +533,44 @@ Response App::dispatch(Call& call) {
     return json_response(req, http::status::ok, {{"presets", out}, {"min_sample_time_s", config::kMinSampleTime_s},
                                                  {"max_sample_time_s", config::kMaxSampleTime_s},
                                                  {"max_session_s", options_.max_session_s}});
+  }
+
+  if (pat == "/api/controllers/preview") {
+    call.need_user();
+    const json body = object_with(parse_body(req), {"plant", "controller", "sample_time_s"}, "body");
+    json doc = {{"controller", body.value("controller", json())},
+                {"reference", {{"type", "constant"}}},
+                {"sample_time_s", body.value("sample_time_s", json(0.001))}};
+    doc["duration_s"] = doc["sample_time_s"];
+    doc["plant"] = body.contains("plant") && body["plant"].is_object() && body["plant"].contains("preset")
+                       ? json{{"preset", body["plant"]["preset"]}}
+                       : body.value("plant", json());
+    const auto ex = config::parse_experiment(doc, sim::parse_options());   // paths as in a document
+    auto poles = [](const control::ComplexVector& p) {
+      json out = json::array();
+      for (Eigen::Index i = 0; i < p.size(); ++i) out.push_back({p[i].real(), p[i].imag()});
+      return out;
+    };
+    auto row = [](const control::Matrix& gains) {
+      json out = json::array();
+      for (Eigen::Index i = 0; i < gains.size(); ++i) out.push_back(gains.data()[i]);
+      return out;
+    };
+    json design = nullptr;
+    if (auto* c = dynamic_cast<const control::LqrIntegralObserverController*>(ex.controller.get())) {
+      const auto& d = c->design();
+      design = {{"K", row(d.K)}, {"closed_loop_poles", poles(d.closed_loop_poles)}, {"observer_gain_L", row(d.L)},
+                {"observer_poles", poles(d.observer_poles)}, {"operating_gap_m", d.operating_gap_m}, {"u_eq", d.u_eq},
+                {"K_order", "gap-first augmented state, integral last"}};
+    } else if (auto* f = dynamic_cast<const control::StateFeedbackController*>(ex.controller.get())) {
+      const auto& d = f->design();
+      design = {{"K", row(d.K)}, {"closed_loop_poles", poles(d.closed_loop_poles)},
+                {"operating_gap_m", d.operating_gap_m}, {"u_eq", d.u_eq}, {"K_order", "gap-first state"}};
+    }
+    return json_response(req, http::status::ok, {{"controller", ex.document["controller"]},
+                                                 {"output_min", ex.controller->output_min()},
+                                                 {"output_max", ex.controller->output_max()},
+                                                 {"design", design}});
   }
 
   if (pat == "/api/users") {

@@ -451,6 +451,42 @@ TEST_F(ServerTest, PresetsListParametersSimulationParametersAndPaperDesigns) {
   EXPECT_EQ(body["max_session_s"], server->options.max_session_s);
 }
 
+// The page shows a design's gains and closed-loop poles before running: CORi's LQR with
+// integral action gives the gains of the Foundation's known answer and its slow integral pole.
+TEST_F(ServerTest, ControllerPreviewGivesGainsAndPolesBeforeRunning) {
+  HttpClient c = client("ana", "ana-password");
+  auto r = c.post("/api/controllers/preview",
+                  json{{"plant", {{"preset", "quanser-maglev"}}},
+                       {"controller", {{"type", "lqr-integral-observer"}, {"from_paper", "cori"}}},
+                       {"sample_time_s", 0.001}});
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json body = r.js();
+  const auto& K = body["design"]["K"];
+  ASSERT_EQ(K.size(), 4u);
+  EXPECT_NEAR(K[0].get<double>(), -7236.9, 0.1);
+  EXPECT_NEAR(K[1].get<double>(), 38.31, 0.01);
+  EXPECT_NEAR(K[2].get<double>(), -155.14, 0.01);
+  EXPECT_NEAR(K[3].get<double>(), 31.62, 0.01);
+  double slowest = -1e9;
+  for (const auto& p : body["design"]["closed_loop_poles"]) slowest = std::max(slowest, p[0].get<double>());
+  EXPECT_NEAR(slowest, -0.0259, 1e-4);
+  EXPECT_EQ(body["design"]["observer_poles"].size(), 2u);
+  // a law without a design to show: the expanded parameters and the output range only
+  auto pd = c.post("/api/controllers/preview", json{{"plant", {{"preset", "cauca-lowcost"}}},
+                                                    {"controller", {{"type", "pd"}, {"from_paper", "table-4"}}}});
+  ASSERT_EQ(pd.status, 200) << pd.body;
+  EXPECT_TRUE(pd.js()["design"].is_null());
+  EXPECT_EQ(pd.js()["output_max"], 1.0);
+  // a bad weight is refused with its path
+  auto bad = c.post("/api/controllers/preview",
+                    json{{"plant", {{"preset", "quanser-maglev"}}},
+                         {"controller", {{"type", "lqr-integral-observer"}, {"from_paper", "cori"}, {"parameters", {{"R", -1}}}}}});
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_NE(bad.body.find("controller.parameters.R"), std::string::npos) << bad.body;
+  HttpClient anon(server->port());
+  EXPECT_EQ(anon.post("/api/controllers/preview", json::object()).status, 401);
+}
+
 TEST_F(ServerTest, HealthMetricsAndStaticFiles) {
   HttpClient c(server->port());
   auto h = c.get("/healthz");

@@ -249,6 +249,17 @@ async function main() {
       await field(page, 'reference.value_m').locator('input').fill('0.005');
     });
 
+    await step('LQR weights show the resulting gains and closed-loop poles before running', async () => {
+      await setupRun(page, { preset: 'quanser-maglev', design: 0, duration: 3 });
+      const box = page.locator('[data-testid=design-preview]');
+      await box.filter({ hasText: 'Closed-loop poles' }).waitFor({ timeout: 10000 });
+      const text = await box.innerText();
+      assert.match(text, /Gain K = \[-7236\.9, 38\.310, -155\.14, 31\.623\]/, text);
+      assert.match(text, /-0\.025857/, `the slow integral pole: ${text}`);
+      assert.match(text, /Observer poles/, text);
+      await shot('05a-design-preview');
+    });
+
     await step("the server's 400 is shown next to the field it names", async () => {
       // a value the page cannot check: observer poles that are not a conjugate pair
       await setupRun(page, { preset: 'quanser-maglev', design: 0, duration: 3 });

@@ -65,6 +65,7 @@ export class Bench {
           <div class="field"><label for="design">Controller (paper design)</label><select id="design" name="design"></select>
           <div class="hint design-src"></div></div>
           <div class="ctrl-fields grid2"></div>
+          <div class="design-preview hint" aria-live="polite" data-testid="design-preview"></div>
           <div class="form-error group-err" data-path-group="controller" role="alert"></div>
         </fieldset>
         <fieldset class="ref"><legend>3 · Reference</legend>
@@ -251,6 +252,36 @@ export class Bench {
   private updatePreview() {
     const doc = this.buildDoc(false);
     (this.els.doc as HTMLElement).textContent = doc ? JSON.stringify(doc, null, 2) : '(fix the fields marked in red)';
+    this.scheduleDesignPreview(doc);
+  }
+
+  // For the designed laws (LQR with integral action and observer, state feedback), the gains
+  // and closed-loop poles the server computes from the weights, shown before running.
+  private designTimer: number | undefined;
+  private designSeq = 0;
+  private scheduleDesignPreview(doc: any | null) {
+    const box = this.root.querySelector('.design-preview') as HTMLElement | null;
+    if (!box) return;
+    window.clearTimeout(this.designTimer);
+    const designed = this.design && (this.design.type === 'lqr-integral-observer' || this.design.type === 'state-feedback');
+    if (!designed) { box.textContent = ''; return; }
+    if (!doc) { box.textContent = 'Gains and poles: fix the fields marked in red.'; return; }
+    const seq = ++this.designSeq;
+    this.designTimer = window.setTimeout(async () => {
+      try {
+        const r = await api<any>('POST', '/api/controllers/preview',
+          { plant: { preset: doc.plant.preset }, controller: doc.controller, sample_time_s: doc.sample_time_s });
+        if (seq !== this.designSeq || !r.design) return;
+        const num = (x: number) => (Math.abs(x) >= 1e4 || (Math.abs(x) < 1e-3 && x !== 0) ? x.toExponential(3) : x.toPrecision(5));
+        const pole = (p: [number, number]) => (p[1] === 0 ? num(p[0]) : `${num(p[0])} ${p[1] < 0 ? '−' : '+'} ${num(Math.abs(p[1]))}j`);
+        const lines = [`Gain K = [${r.design.K.map(num).join(', ')}] (${r.design.K_order})`,
+          `Closed-loop poles (rad/s): ${r.design.closed_loop_poles.map(pole).join(', ')}`];
+        if (r.design.observer_poles) lines.push(`Observer poles (rad/s): ${r.design.observer_poles.map(pole).join(', ')}`);
+        box.replaceChildren(...lines.map((t) => el('div', {}, t)));
+      } catch (e) {
+        if (seq === this.designSeq) box.textContent = `No design for these values: ${(e as Error).message}`;
+      }
+    }, 250);
   }
 
   // ---------- run ----------
