@@ -33,6 +33,12 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
   ~WebSocketSession() override = default;
 
   void run(Request req) {
+    {
+      // Frames are small and latency matters: without TCP_NODELAY, Nagle's algorithm holds a
+      // frame back until the previous one is acknowledged (tens of ms with delayed ACKs).
+      beast::error_code ec;
+      beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
+    }
     if (const int bytes = app_.options().ws_send_buffer_bytes; bytes > 0) {
       beast::error_code ec;
       beast::get_lowest_layer(ws_).socket().set_option(net::socket_base::send_buffer_size(bytes), ec);
