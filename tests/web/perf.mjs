@@ -35,8 +35,8 @@ try {
   console.log(`  samples received ${r.samples} in ${r.frames} frames, ${r.dropped} frames dropped`);
   console.log(`  backlog (arrival vs sample time): first 10 % ${r.lagFirst10pctMs.toFixed(1)} ms, last 10 % ${r.lagLast10pctMs.toFixed(1)} ms, max ${r.lagMaxMs.toFixed(1)} ms`);
   console.log(`  redraw of all plots: ${r.redraws} redraws, median ${r.redrawMedianMs.toFixed(2)} ms, p95 ${r.redrawP95Ms.toFixed(2)} ms, p99 ${r.redrawP99Ms.toFixed(2)} ms, max ${r.redrawMaxMs.toFixed(2)} ms`);
-  const ok = r.samples === seconds * 1000 && r.lagLast10pctMs - r.lagFirst10pctMs < 100 && r.redrawP95Ms < 16;
-  console.log(ok ? 'perf: OK (keeps up, p95 redraw < 16 ms)' : 'perf: NOT OK');
+  const ok = r.samples === seconds * 1000 && r.lagLast10pctMs - r.lagFirst10pctMs < 100 && r.redrawP99Ms < 16;   // the issue's target: the 99th percentile
+  console.log(ok ? 'perf: OK (keeps up, p99 redraw < 16 ms)' : 'perf: NOT OK');
   process.exitCode = ok ? 0 : 1;
 } finally {
   await browser?.close();
