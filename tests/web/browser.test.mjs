@@ -276,15 +276,15 @@ async function main() {
       await err.filter({ hasText: 'conjugate' }).waitFor({ state: 'visible', timeout: 5000 });
       await shot('05-server-error');
       await field(page, 'controller.parameters.observer_poles').locator('input').fill('[[-160, 100], [-160, -100]]');
-      // and a stubbed refusal of the server's exact shape for a reference field
-      await page.route('**/api/sessions', (route) => route.fulfill({
-        status: 400, contentType: 'application/json',
-        body: JSON.stringify({ error: 'experiment document refused (1 problem): reference.value_m = 0.0135: must be within the travel', status: 400,
-          issues: [{ path: 'reference.value_m', value: '0.0135', message: 'must be within the travel [0.001, 0.014] m' }] }),
-      }));
+      // and a real refusal naming one field: a negative LQR weight R, which only the server checks
+      await field(page, 'controller.parameters.R').locator('input').fill('-1');
+      const resp2 = page.waitForResponse((r) => r.url().endsWith('/api/sessions') && r.request().method() === 'POST');
       await page.locator('#run-btn').click();
-      await field(page, 'reference.value_m').locator('.err', { hasText: 'must be within the travel [0.001, 0.014] m' }).waitFor({ timeout: 5000 });
-      await page.unroute('**/api/sessions');
+      const r2 = await resp2;
+      assert.equal(r2.status(), 400);
+      assert.ok((await r2.json()).issues.some((i) => i.path === 'controller.parameters.R'));
+      await field(page, 'controller.parameters.R').locator('.err').filter({ hasText: /\S/ }).waitFor({ timeout: 5000 });
+      await field(page, 'controller.parameters.R').locator('input').fill('1');
     });
 
     await step('history: the runs, sorted and filtered', async () => {
