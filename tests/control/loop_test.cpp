@@ -92,6 +92,54 @@ TEST(Loop, StepAllocatesNothingOnceStarted) {
   EXPECT_FALSE(loop.step());
 }
 
+// The trace keeps its columns in one pooled block (loop.h): growth past the reservation, copies,
+// moves and a block reused from a destroyed trace must all read back exactly what was appended.
+TEST(Trace, GrowsCopiesMovesAndReusesBlocksWithoutMixingRuns) {
+  auto row_of = [](size_t r, double tag) {
+    return std::vector<double>{double(r), tag, 1e-3 * double(r), -1.0 * double(r), tag * 2, double(r % 2), tag + double(r)};
+  };
+  auto check = [&](const Trace& t, size_t rows, double tag) {
+    ASSERT_EQ(t.rows(), rows);
+    for (size_t c = 0; c < t.columns(); ++c) ASSERT_EQ(t.column(c).size(), rows) << c;
+    for (size_t r = 0; r < rows; ++r) {
+      const auto want = row_of(r, tag);
+      for (size_t c = 0; c < t.columns(); ++c) ASSERT_EQ(t.column(c)[r], want[c]) << "row " << r << " column " << c;
+    }
+    ASSERT_EQ(t.metric_columns().saturated.size(), rows);
+  };
+  {
+    Trace first({"velocity_m_per_s"}, {});
+    first.reserve(5000);
+    for (size_t r = 0; r < 5000; ++r) first.append(row_of(r, 7.0));
+    check(first, 5000, 7.0);
+  }  // its block goes back to the pool
+  Trace t({"velocity_m_per_s"}, {});
+  t.reserve(4000);  // fits in the block just released: must not show its rows
+  EXPECT_EQ(t.rows(), 0u);
+  EXPECT_TRUE(t.column(0).empty());
+  for (size_t r = 0; r < 2500; ++r) t.append(row_of(r, 3.0));
+  check(t, 2500, 3.0);
+  for (size_t r = 2500; r < 9000; ++r) t.append(row_of(r, 3.0));  // past the reservation: grows
+  check(t, 9000, 3.0);
+
+  Trace unreserved({"velocity_m_per_s"}, {});
+  for (size_t r = 0; r < 3000; ++r) unreserved.append(row_of(r, 5.0));
+  check(unreserved, 3000, 5.0);
+
+  const Trace copy = t;
+  check(copy, 9000, 3.0);
+  Trace assigned;
+  assigned = unreserved;
+  check(assigned, 3000, 5.0);
+  check(unreserved, 3000, 5.0);
+  Trace moved = std::move(t);
+  check(moved, 9000, 3.0);
+  EXPECT_EQ(t.rows(), 0u);  // NOLINT(bugprone-use-after-move): a moved-from trace is empty
+  moved = std::move(assigned);
+  check(moved, 3000, 5.0);
+  EXPECT_THROW(moved.append(std::vector<double>(3, 0.0)), std::invalid_argument);
+}
+
 TEST(Loop, RefusesMismatchedSampleTimes) {
   Vector x0(3);
   x0 << 0.008, 0.0, 0.0;

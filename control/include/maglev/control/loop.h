@@ -9,8 +9,10 @@
 #include "maglev/control/plant.h"
 #include "maglev/control/reference.h"
 
+#include <cstddef>
 #include <cstdint>
 #include <iosfwd>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -21,12 +23,24 @@ namespace maglev::control {
 //   t_s, reference_m, gap_m (true; measured where the plant does not know it), measured_gap_m,
 //   command, saturated (0/1), the plant's other true states (named with units), then the
 //   controller's estimates (named with units).
+//
+// The columns live in one block (column k at k * capacity). A block of a destroyed trace goes
+// back to a small process-wide pool (at most 64 MiB in all) and the next reserve() of a trace
+// that fits takes it: a fresh block costs one page fault per 4 KiB on its first write, which
+// was a third of the time of a 10 s batch run (BENCHMARKS.md), and grading and a busy server
+// create traces one after another.
 class Trace {
  public:
   Trace() = default;
   Trace(std::vector<std::string> state_columns, std::vector<std::string> estimate_columns);
+  Trace(const Trace& other);
+  Trace& operator=(const Trace& other);
+  Trace(Trace&& other) noexcept;
+  Trace& operator=(Trace&& other) noexcept;
+  ~Trace();
+
   std::span<const std::string> column_names() const { return names_; }
-  size_t rows() const { return columns_.empty() ? 0 : columns_[0].size(); }
+  size_t rows() const { return rows_; }
   size_t columns() const { return names_.size(); }
   std::span<const double> column(size_t index) const;
   // Throws std::out_of_range naming the column when absent.
@@ -41,8 +55,15 @@ class Trace {
   void write_csv(std::ostream& out) const;
 
  private:
+  const double* column_data(size_t k) const { return data_.get() + k * capacity_; }
+  void grow(size_t capacity);
+  void release() noexcept;
+
   std::vector<std::string> names_;
-  std::vector<std::vector<double>> columns_;
+  std::unique_ptr<double[]> data_;   // columns() * capacity_ values
+  size_t capacity_ = 0;              // rows per column the block holds
+  size_t block_size_ = 0;            // values the block holds (>= columns() * capacity_)
+  size_t rows_ = 0;
   std::vector<std::uint8_t> saturated_;
 };
 
