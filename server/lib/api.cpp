@@ -1,6 +1,7 @@
 // Request handling of the lab server: routing, authentication, and every endpoint.
 #include "maglev/server/api.h"
 
+#include "maglev/config/controller_schema.h"
 #include "maglev/config/experiment.h"
 #include "maglev/control/lqr_integral_observer.h"
 #include "maglev/control/state_feedback.h"
@@ -526,9 +527,12 @@ Response App::dispatch(Call& call) {
         extra.push_back({{"name", e.name}, {"min", e.min}, {"max", e.max}, {"description", e.description}});
       out.push_back({{"preset", p},
                      {"operating_gap_m", model->operating_gap_m()},
+                     {"input", {{"min", model->input_min()}, {"max", model->input_max()}, {"unit", model->input_unit()}}},
                      {"parameters", params},
                      {"simulation_parameters", extra},
-                     {"designs", config::paper_designs(p)}});
+                     {"designs", config::paper_designs(p)},
+                     // every controller type with its parameters' limits: the table parse_controller reads
+                     {"controllers", config::controller_schema(*model)}});
     }
     return json_response(req, http::status::ok, {{"presets", out}, {"min_sample_time_s", config::kMinSampleTime_s},
                                                  {"max_sample_time_s", config::kMaxSampleTime_s},
@@ -566,6 +570,27 @@ Response App::dispatch(Call& call) {
       const auto& d = f->design();
       design = {{"K", row(d.K)}, {"closed_loop_poles", poles(d.closed_loop_poles)},
                 {"operating_gap_m", d.operating_gap_m}, {"u_eq", d.u_eq}, {"K_order", "gap-first state"}};
+    } else if (ex.document["controller"]["parameters"].contains("k1") && ex.controller_model->preset() == "ecp-730") {
+      // Feedback linearization: the linearized loop's error obeys s² + k2 s + k1, the observer's
+      // s² + (h1 + c1) s + (h1 c1 + h2) (docs/controllers.md).
+      const json& cp = ex.document["controller"]["parameters"];
+      auto quadratic = [](double b, double c0) {
+        const double disc = b * b - 4.0 * c0;
+        json out = json::array();
+        if (disc >= 0) {
+          out.push_back({(-b - std::sqrt(disc)) / 2.0, 0.0});
+          out.push_back({(-b + std::sqrt(disc)) / 2.0, 0.0});
+        } else {
+          out.push_back({-b / 2.0, std::sqrt(-disc) / 2.0});
+          out.push_back({-b / 2.0, -std::sqrt(-disc) / 2.0});
+        }
+        return out;
+      };
+      const double c1 = ex.controller_model->get("c1_per_s");
+      const double k1 = cp["k1"], k2 = cp["k2"], h1 = cp["h1"], h2 = cp["h2"];
+      design = {{"K", {k1, k2}}, {"closed_loop_poles", quadratic(k2, k1)},
+                {"observer_poles", quadratic(h1 + c1, h1 * c1 + h2)}, {"observer_gain_L", {h1, h2}},
+                {"K_order", "outer loop (k1 on the gap error, k2 on the velocity) of the linearized loop"}};
     }
     return json_response(req, http::status::ok, {{"controller", ex.document["controller"]},
                                                  {"output_min", ex.controller->output_min()},

@@ -487,6 +487,35 @@ TEST_F(ServerTest, ControllerPreviewGivesGainsAndPolesBeforeRunning) {
   EXPECT_EQ(anon.post("/api/controllers/preview", json::object()).status, 401);
 }
 
+// The page builds its controller forms and checks from the parser's own table: every type with
+// its parameters' limits (output limits within the actuator range) and the presets it is valid
+// for; pole placement's gain and poles are previewed like LQR's.
+TEST_F(ServerTest, PresetsPublishTheControllerParameterTableAndPolePlacementPreviews) {
+  HttpClient c = client("ana", "ana-password");
+  const json body = c.get("/api/presets").js();
+  for (const auto& p : body["presets"]) {
+    ASSERT_EQ(p["controllers"].size(), 10u) << p["preset"];
+    EXPECT_TRUE(p["input"]["max"].is_number());
+    for (const auto& t : p["controllers"]) {
+      const bool fl = t["type"].get<std::string>().rfind("f", 0) == 0;
+      EXPECT_EQ(t["valid"].get<bool>(), !fl || p["preset"] == "ecp-730") << t["type"];
+      bool limits = false;
+      for (const auto& q : t["parameters"])
+        if (q["name"] == "output_max") limits = q["max"] == p["input"]["max"] && q["default"] == p["input"]["max"];
+      EXPECT_TRUE(limits) << p["preset"] << " " << t["type"];
+    }
+  }
+  auto r = c.post("/api/controllers/preview",
+                  json{{"plant", {{"preset", "cauca-lowcost"}}},
+                       {"controller", {{"type", "state-feedback"}, {"parameters", {{"poles", json::parse("[-80, [-60, 40], [-60, -40]]")}}}}}});
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json design = r.js()["design"];
+  double most_negative = 0.0;
+  for (const auto& p : design["closed_loop_poles"]) most_negative = std::min(most_negative, p[0].get<double>());
+  EXPECT_NEAR(most_negative, -80.0, 1e-6);
+  EXPECT_EQ(design["K"].size(), 3u);
+}
+
 TEST_F(ServerTest, HealthMetricsAndStaticFiles) {
   HttpClient c(server->port());
   auto h = c.get("/healthz");

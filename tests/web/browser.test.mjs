@@ -79,7 +79,8 @@ export const field = (page, p) => page.locator(`#bench form.setup [data-path="${
 
 export async function setupRun(page, { preset, design = 0, duration = 3, refType = 'constant' }) {
   await page.locator(`#preset-${preset}`).check();
-  await page.locator('#design').selectOption(String(design));
+  await page.locator('#design').selectOption(String(design)); // a paper design's index, or 'type:<type>'
+  await page.waitForTimeout(50);
   await page.locator('#reftype').selectOption(refType);
   await field(page, 'duration_s').locator('input').fill(String(duration));
 }
@@ -276,15 +277,86 @@ async function main() {
       await err.filter({ hasText: 'conjugate' }).waitFor({ state: 'visible', timeout: 5000 });
       await shot('05-server-error');
       await field(page, 'controller.parameters.observer_poles').locator('input').fill('[[-160, 100], [-160, -100]]');
-      // and a real refusal naming one field: a negative LQR weight R, which only the server checks
-      await field(page, 'controller.parameters.R').locator('input').fill('-1');
+      // and a real refusal naming one field: an improper transfer function, which only the server judges
+      await setupRun(page, { preset: 'cauca-lowcost', design: 'type:transfer-function', duration: 3 });
+      await field(page, 'controller.parameters.num').locator('input').fill('[1, 2, 3]');
       const resp2 = page.waitForResponse((r) => r.url().endsWith('/api/sessions') && r.request().method() === 'POST');
       await page.locator('#run-btn').click();
       const r2 = await resp2;
       assert.equal(r2.status(), 400);
-      assert.ok((await r2.json()).issues.some((i) => i.path === 'controller.parameters.R'));
-      await field(page, 'controller.parameters.R').locator('.err').filter({ hasText: /\S/ }).waitFor({ timeout: 5000 });
-      await field(page, 'controller.parameters.R').locator('input').fill('1');
+      assert.ok((await r2.json()).issues.some((i) => i.path === 'controller.parameters.num'));
+      await field(page, 'controller.parameters.num').locator('.err').filter({ hasText: /improper/ }).waitFor({ timeout: 5000 });
+      await shot('05b-server-error-field');
+    });
+
+    await step('controller parameters beyond their limits: shown next to the field, no request', async () => {
+      const sent = [];
+      const onReq = (r) => { if (r.url().includes('/api/sessions')) sent.push(`${r.method()} ${r.url()}`); };
+      page.on('request', onReq);
+      const ctrl = (p) => field(page, `controller.parameters.${p}`);
+      // the paper's Table 4: a negative derivative time, and an output limit beyond the actuator (duty ≤ 1)
+      await setupRun(page, { preset: 'cauca-lowcost', design: 2, duration: 3 });
+      await ctrl('Td_s').locator('input').fill('-0.01');
+      // output_max sits under the closed "Other parameters"
+      assert.equal(await page.locator('.more-params').evaluate((d) => d.open), false);
+      await ctrl('output_max').locator('input').evaluate((i) => { i.value = '1.5'; i.dispatchEvent(new Event('input', { bubbles: true })); });
+      await page.locator('#run-btn').click();
+      await page.waitForTimeout(300);
+      assert.match(await ctrl('Td_s').locator('.err').innerText(), /≥ 0/);
+      assert.match(await ctrl('output_max').locator('.err').innerText(), /≤ 1/);
+      assert.equal(await page.locator('.more-params').evaluate((d) => d.open), true, 'the other parameters open to show their error');
+      await shot('04b-controller-limits');
+      // CORi: a negative LQR weight R, and a wrong number of observer poles
+      await setupRun(page, { preset: 'quanser-maglev', design: 0, duration: 3 });
+      await ctrl('R').locator('input').fill('-1');
+      await ctrl('observer_poles').locator('input').fill('[-160]');
+      await page.locator('#run-btn').click();
+      await page.waitForTimeout(300);
+      page.off('request', onReq);
+      assert.match(await ctrl('R').locator('.err').innerText(), /> 0/);
+      assert.match(await ctrl('observer_poles').locator('.err').innerText(), /2 poles/);
+      assert.deepEqual(sent, [], 'no request may be sent for an invalid controller');
+    });
+
+    await step('every controller type valid for the rig is offered; pid on cauca-lowcost runs from its suggested start', async () => {
+      await page.locator('#preset-cauca-lowcost').check();
+      const offered = await page.locator('#design option').evaluateAll((os) => os.map((o) => o.value));
+      for (const t of ['pid', 'lqr-integral-observer', 'state-feedback', 'transfer-function', 'state-space', 'open-loop'])
+        assert.ok(offered.includes(`type:${t}`), `${t} offered on cauca-lowcost: ${offered}`);
+      assert.ok(!offered.includes('type:fl-pi'), 'feedback linearization is for ecp-730 only');
+      await setupRun(page, { preset: 'cauca-lowcost', design: 'type:pid', duration: 3 });
+      assert.equal(await field(page, 'controller.parameters.Ti_s').locator('input').inputValue(), '1');
+      assert.equal(await field(page, 'controller.parameters.Kp').locator('input').inputValue(), '-0.643');
+      const lab = await runAndWait(page, 20000);
+      assert.equal(lab.samplesReceived, 3000);
+      const run = await page.evaluate(async (id) => (await fetch(`/api/runs/${id}`)).json(), lab.runId);
+      assert.equal(run.document.controller.type, 'pid');
+      assert.equal(run.document.controller.parameters.Ti_s, 1);
+      assert.equal(run.metrics.contact_events, 0, 'the suggested PID keeps the ball off the stops');
+      await shot('12-pid-cauca');
+    });
+
+    await step('pole placement: the placed poles and the gain shown before running, then a run', async () => {
+      await setupRun(page, { preset: 'cauca-lowcost', design: 'type:state-feedback', duration: 3 });
+      await page.locator('#gain-design').selectOption('place');
+      await field(page, 'controller.parameters.poles').locator('input').fill('[-80, [-60, 40], [-60, -40]]');
+      const box = page.locator('[data-testid=design-preview]');
+      await box.filter({ hasText: /Closed-loop poles.*-80\.000/ }).waitFor({ timeout: 10000 });
+      const text = await box.innerText();
+      assert.match(text, /-60\.000 \+ 40\.000j/, text);
+      assert.match(text, /Gain K = \[-617\.9\d, -9\.83\d+, 7\.633\d*\]/, text);
+      await shot('13-pole-placement');
+      const lab = await runAndWait(page, 20000);
+      assert.equal(lab.samplesReceived, 3000);
+      const run = await page.evaluate(async (id) => (await fetch(`/api/runs/${id}`)).json(), lab.runId);
+      assert.deepEqual(run.document.controller.parameters.poles, [-80, [-60, 40], [-60, -40]]);
+      assert.equal(run.metrics.contact_events, 0);
+      // LQR on the same law: its gain from the weights
+      await page.locator('#gain-design').selectOption('lqr');
+      await box.filter({ hasText: 'Closed-loop poles' }).waitFor({ timeout: 10000 });
+      // and the feedback-linearization laws of ecp-730 show their loop's poles (−16, −84)
+      await setupRun(page, { preset: 'ecp-730', design: 0, duration: 3 });
+      await box.filter({ hasText: /-84\.000/ }).waitFor({ timeout: 10000 });
     });
 
     await step('history: the runs, sorted and filtered', async () => {

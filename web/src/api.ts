@@ -42,13 +42,41 @@ export interface User { id: number; username: string; role: string }
 export interface ParamSpec { name: string; value: number; unit: string; min: number; max: number; description: string }
 export interface SimParamSpec { name: string; min: number; max: number; description: string }
 export interface Design { type: string; name: string; parameters: Record<string, unknown>; source?: string }
+/** One controller parameter as the server's parser reads it (control/config controller_schema.h). */
+export interface ControllerParam {
+  name: string;
+  kind: 'number' | 'choice' | 'vector' | 'matrix' | 'poles' | 'reference';
+  required: boolean;
+  description: string;
+  unit?: string;
+  min?: number;
+  max?: number;
+  min_exclusive?: boolean;
+  max_exclusive?: boolean;
+  choices?: string[];
+  length?: number;
+  default?: unknown;
+  design?: string;   // the gain design it belongs to: lqr, place, gains
+  below?: string;    // must be below this other parameter
+}
+export interface ControllerType {
+  type: string;
+  label: string;
+  description: string;
+  presets: string[];
+  valid: boolean;
+  designs: string[];
+  parameters: ControllerParam[];
+  suggested: Record<string, unknown>;
+}
 export interface Preset {
   preset: string;
   operating_gap_m: number;
   parameters: ParamSpec[];
   simulation_parameters: SimParamSpec[];
   designs: Design[];
-  input?: { min: number; max: number; unit: string };
+  input: { min: number; max: number; unit: string };
+  controllers: ControllerType[];
 }
 export interface PresetsResponse {
   presets: Preset[];

@@ -1,6 +1,7 @@
 // The lab bench: rig, controller, reference, timing; run; live plots, live changes, metrics.
-import { api, ApiError, type Design, type Preset, type PresetsResponse } from './api';
-import { Field, showIssues, clearErrors, type FieldSpec } from './fields';
+import { api, ApiError, type ControllerType, type Design, type Preset, type PresetsResponse } from './api';
+import { DESIGN_LABEL, paramField } from './controller';
+import { Field, showIssues, clearErrors } from './fields';
 import { el, esc, fmt, INPUT_UNIT, PRESET_LABEL } from './format';
 import { metricsTable } from './metrics';
 import { REF_TYPES, referenceSpecs, parseSteps, type Travel } from './reference';
@@ -8,12 +9,13 @@ import { schematic } from './schematic';
 import { resetStats, TraceView, type LabStats } from './traceview';
 
 const INITIAL_GAP: Record<string, number> = { 'cauca-lowcost': 0.008, 'ecp-730': 0.005, 'quanser-maglev': 0.009 };
-const ENUMS: Record<string, string[]> = {
-  error_unit: ['m', 'cm', 'mm'],
-  derivative_on: ['error', 'measurement'],
-  anti_windup: ['clamping', 'back-calculation', 'none'],
-  reference_form: ['equilibrium', 'error'],
-};
+// The laws whose gains and poles POST /api/controllers/preview reports before running.
+const PREVIEWED = new Set(['lqr-integral-observer', 'state-feedback', 'feedback-linearization', 'fl-pi', 'fl-switched']);
+
+/** The gain design a parameter set uses, as the parser decides: K given, poles given, else Q/R. */
+function designOf(params: Record<string, unknown>): string {
+  return 'K' in params ? 'gains' : 'poles' in params ? 'place' : 'lqr';
+}
 
 function setPath(obj: any, path: string, v: unknown) {
   const parts = path.split('.');
@@ -26,7 +28,10 @@ export class Bench {
   private root: HTMLElement;
   private P: PresetsResponse;
   private preset!: Preset;
-  private design!: Design;
+  private design: Design | null = null;   // the paper design chosen, or null for another type
+  private ctype!: ControllerType;         // the chosen controller type's parameter table
+  private gainDesign = '';                // lqr | place | gains, for laws with a designed gain
+  private lastK: { type: string; K: number[] } | null = null;
   private plantFields: Field[] = [];
   private ctrlFields: Field[] = [];
   private refFields: Field[] = [];
@@ -62,9 +67,11 @@ export class Bench {
           <div class="form-error group-err" data-path-group="plant" role="alert"></div>
         </fieldset>
         <fieldset class="ctrl"><legend>2 · Controller</legend>
-          <div class="field"><label for="design">Controller (paper design)</label><select id="design" name="design"></select>
+          <div class="field"><label for="design">Controller</label><select id="design" name="design"></select>
           <div class="hint design-src"></div></div>
+          <div class="field gain-design-field" hidden><label for="gain-design">Gain design</label><select id="gain-design" name="gain-design"></select></div>
           <div class="ctrl-fields grid2"></div>
+          <details class="more-params"><summary>Other parameters (defaults; output limits)</summary><div class="ctrl-more grid2"></div></details>
           <div class="design-preview hint" aria-live="polite" data-testid="design-preview"></div>
           <div class="form-error group-err" data-path-group="controller" role="alert"></div>
         </fieldset>
@@ -106,7 +113,7 @@ export class Bench {
     this.form = q('form.setup');
     for (const [k, s] of Object.entries({
       presets: '.preset-choice', schematic: '.schematic', plant: '.plant-fields', design: '#design', designSrc: '.design-src',
-      ctrl: '.ctrl-fields', reftype: '#reftype', ref: '.ref-fields', time: '.time-fields', formError: 'form.setup .form-error',
+      ctrl: '.ctrl-fields', ctrlMore: '.ctrl-more', more: '.more-params', gainDesign: '#gain-design', gainDesignField: '.gain-design-field', reftype: '#reftype', ref: '.ref-fields', time: '.time-fields', formError: 'form.setup .form-error',
       doc: '.doc-preview pre', status: '#run-status', counts: '#run-counts', plots: '#live-plots', follow: '#follow-btn',
       pause: '#pause-btn', stop: '#stop-btn', win: '#win', changes: '.changes', cr: '.cr-fields', cg: '.cg-fields',
       changeError: '.change-error', log: '.event-log', metrics: '.metrics', metricsBody: '.metrics-body', run: '#run-btn',
@@ -120,7 +127,8 @@ export class Bench {
       r.addEventListener('change', () => r.checked && this.selectPreset(p.preset));
       this.els.presets.append(lab);
     }
-    this.els.design.addEventListener('change', () => this.selectDesign(Number((this.els.design as HTMLSelectElement).value)));
+    this.els.design.addEventListener('change', () => this.selectController((this.els.design as HTMLSelectElement).value));
+    this.els.gainDesign.addEventListener('change', () => this.selectGainDesign((this.els.gainDesign as HTMLSelectElement).value));
     this.els.reftype.addEventListener('change', () => this.selectRefType((this.els.reftype as HTMLSelectElement).value));
     this.form.addEventListener('submit', (e) => { e.preventDefault(); void this.run(); });
     this.form.addEventListener('input', () => this.updatePreview());
@@ -156,33 +164,82 @@ export class Bench {
       }));
     }
     this.els.plant.replaceChildren(...this.plantFields.map((f) => f.wrap));
+    // The paper's designs (value: their index), then every other controller type valid for this
+    // rig (value: type:<type>), prefilled from the server's suggested start.
     const sel = this.els.design as HTMLSelectElement;
-    sel.replaceChildren(...this.preset.designs.map((d, i) => el('option', { value: String(i) }, `${d.type} — ${d.name}`)));
+    const paper = el('optgroup', { label: "The paper's designs" });
+    paper.append(...this.preset.designs.map((d, i) => el('option', { value: String(i) }, `${d.type} — ${d.name}`)));
+    const others = el('optgroup', { label: 'Other controller types' });
+    const withPaper = new Set(this.preset.designs.map((d) => d.type));
+    others.append(...this.preset.controllers.filter((c) => c.valid && !withPaper.has(c.type))
+      .map((c) => el('option', { value: `type:${c.type}` }, `${c.type} — ${c.label}`)));
+    sel.replaceChildren(...[paper, others].filter((g) => g.children.length));
     // Start from the design each paper settled on (seed 000's Table 4 levitates; Tables 2 and 3
     // are the ones the paper shows failing), else the first listed.
     const preferred: Record<string, string> = { 'cauca-lowcost': 'table-4', 'quanser-maglev': 'cori' };
     const best = this.preset.designs.findIndex((d) => d.name === preferred[this.preset.preset]);
-    this.selectDesign(best >= 0 ? best : 0);
+    this.selectController(String(best >= 0 ? best : 0));
     this.selectRefType(this.refType);
     this.buildTimeFields();
     this.updatePreview();
   }
 
-  private selectDesign(i: number) {
-    this.design = this.preset.designs[i];
-    (this.els.design as HTMLSelectElement).value = String(i);
-    this.els.designSrc.textContent = this.design.source ? `From ${this.design.source}. Edit any gain to override it.` : '';
-    this.ctrlFields = Object.entries(this.design.parameters).map(([k, v]) => new Field(this.paramSpec(k, v)));
-    this.els.ctrl.replaceChildren(...this.ctrlFields.map((f) => f.wrap));
-    this.updatePreview();
+  /** A paper design (its index) or another type ("type:<type>"). */
+  private selectController(value: string) {
+    const sel = this.els.design as HTMLSelectElement;
+    sel.value = value;
+    if (value.startsWith('type:')) {
+      this.design = null;
+      this.ctype = this.preset.controllers.find((c) => c.type === value.slice(5))!;
+      this.els.designSrc.textContent = `${this.ctype.description}. No paper design for this rig: a suggested start, edit any value.`;
+    } else {
+      this.design = this.preset.designs[Number(value)];
+      this.ctype = this.preset.controllers.find((c) => c.type === this.design!.type)!;
+      this.els.designSrc.textContent = this.design.source ? `From ${this.design.source}. Edit any gain to override it.` : '';
+    }
+    const gd = this.els.gainDesign as HTMLSelectElement;
+    gd.replaceChildren(...this.ctype.designs.map((d) => el('option', { value: d }, DESIGN_LABEL[d] ?? d)));
+    this.els.gainDesignField.hidden = this.ctype.designs.length === 0;
+    this.gainDesign = this.ctype.designs.length ? (this.design ? designOf(this.design.parameters) : this.ctype.designs[0]) : '';
+    gd.value = this.gainDesign;
+    this.buildCtrlFields();
   }
 
-  private paramSpec(k: string, v: unknown, prefix = 'controller.parameters.'): FieldSpec {
-    const path = prefix + k;
-    const unit = k.endsWith('_s') ? 's' : k.endsWith('_m') ? 'm' : k.endsWith('_m_per_s') ? 'm/s' : k.endsWith('_rad_s') ? 'rad/s' : undefined;
-    if (typeof v === 'number') return { path, label: k, unit, kind: 'number', value: String(v) };
-    if (typeof v === 'string') return ENUMS[k] ? { path, label: k, kind: 'select', value: v, options: ENUMS[k] } : { path, label: k, kind: 'text', value: v };
-    return { path, label: k, kind: 'json', value: JSON.stringify(v), hint: 'JSON, e.g. a list of numbers' };
+  private selectGainDesign(d: string) {
+    this.gainDesign = d;
+    this.buildCtrlFields();
+  }
+
+  /** Whether the document can name the paper design (from_paper) and send only what differs. */
+  private usesPaper(): boolean {
+    return !!this.design && (!this.gainDesign || designOf(this.design.parameters) === this.gainDesign);
+  }
+
+  /** The fields of the chosen type's parameters for the chosen gain design, from the server's table. */
+  private buildCtrlFields() {
+    const t = this.ctype;
+    const paper = this.usesPaper() ? this.design!.parameters : {};
+    const sugg = t.suggested ?? {};
+    const params = t.parameters.filter((p) => !p.design || p.design === this.gainDesign);
+    const main: Field[] = [];
+    const more: Field[] = [];
+    for (const p of params) {
+      let v: unknown = p.name in paper ? paper[p.name] : p.name in sugg ? sugg[p.name] : p.default;
+      if (p.name === 'K' && this.lastK?.type === t.type && this.lastK.K.length === p.length) v = this.lastK.K;   // the gain just previewed
+      const f = new Field(paramField(p, v, (n) => {
+        const o = this.ctrlFields.find((x) => x.spec.path === `controller.parameters.${n}`);
+        try { return o?.parse(); } catch { return undefined; }
+      }));
+      f.wrap.title = p.description;
+      if (p.kind !== 'number' && p.kind !== 'choice') f.wrap.classList.add('wide');   // lists and matrices get the whole row
+      const prominent = p.required || p.name in paper || (p.name in sugg && !this.design) || (p.design && p.design === this.gainDesign);
+      (prominent ? main : more).push(f);
+    }
+    this.ctrlFields = [...main, ...more];
+    this.els.ctrl.replaceChildren(...main.map((f) => f.wrap));
+    this.els.ctrlMore.replaceChildren(...more.map((f) => f.wrap));
+    this.els.more.hidden = more.length === 0;
+    this.updatePreview();
   }
 
   private selectRefType(t: string) {
@@ -217,7 +274,9 @@ export class Bench {
   /** Validates every field; returns the document or null (errors shown, first invalid field focused). */
   private buildDoc(show = true): any | null {
     const bad: Field[] = [];
-    const doc: any = { plant: { preset: this.preset.preset }, controller: { type: this.design.type, from_paper: this.design.name }, reference: { type: this.refType } };
+    const paper = this.usesPaper() ? this.design : null;
+    const doc: any = { plant: { preset: this.preset.preset }, controller: { type: this.ctype.type }, reference: { type: this.refType } };
+    if (paper) doc.controller.from_paper = paper.name;
     for (const f of this.plantFields) {
       let v: unknown;
       try { v = f.parse(); } catch (e) { bad.push(f); if (show) f.setError((e as Error).message); continue; }
@@ -228,8 +287,11 @@ export class Bench {
     for (const f of this.ctrlFields) {
       let v: unknown;
       try { v = f.parse(); } catch (e) { bad.push(f); if (show) f.setError((e as Error).message); continue; }
+      if (v === undefined) continue;
+      // sent when it differs from what the server would take: the paper's value, else the default
       const k = f.spec.path.slice('controller.parameters.'.length);
-      if (JSON.stringify(v) !== JSON.stringify(this.design.parameters[k])) setPath(doc, f.spec.path, v);
+      const base = paper && k in paper.parameters ? paper.parameters[k] : this.ctype.parameters.find((p) => p.name === k)?.default;
+      if (JSON.stringify(v) !== JSON.stringify(base)) setPath(doc, f.spec.path, v);
     }
     for (const f of [...this.refFields, ...this.timeFields]) {
       let v: unknown;
@@ -240,6 +302,7 @@ export class Bench {
     }
     if (bad.length) {
       if (show) {
+        if (bad.some((f) => this.els.ctrlMore.contains(f.wrap))) (this.els.more as HTMLDetailsElement).open = true;
         bad[0].input.focus();
         this.els.formError.textContent = `${bad.length} field${bad.length > 1 ? 's need' : ' needs'} a fix before the run: ${bad.map((f) => f.spec.label).join(', ')}.`;
       }
@@ -263,7 +326,7 @@ export class Bench {
     const box = this.root.querySelector('.design-preview') as HTMLElement | null;
     if (!box) return;
     window.clearTimeout(this.designTimer);
-    const designed = this.design && (this.design.type === 'lqr-integral-observer' || this.design.type === 'state-feedback');
+    const designed = this.ctype && PREVIEWED.has(this.ctype.type);
     if (!designed) { box.textContent = ''; return; }
     if (!doc) { box.textContent = 'Gains and poles: fix the fields marked in red.'; return; }
     const seq = ++this.designSeq;
@@ -272,6 +335,7 @@ export class Bench {
         const r = await api<any>('POST', '/api/controllers/preview',
           { plant: { preset: doc.plant.preset }, controller: doc.controller, sample_time_s: doc.sample_time_s });
         if (seq !== this.designSeq || !r.design) return;
+        if (this.gainDesign) this.lastK = { type: this.ctype.type, K: r.design.K.map((x: number) => Number(x.toPrecision(6))) };
         const num = (x: number) => (Math.abs(x) >= 1e4 || (Math.abs(x) < 1e-3 && x !== 0) ? x.toExponential(3) : x.toPrecision(5));
         const pole = (p: [number, number]) => (p[1] === 0 ? num(p[0]) : `${num(p[0])} ${p[1] < 0 ? '−' : '+'} ${num(Math.abs(p[1]))}j`);
         const lines = [`Gain K = [${r.design.K.map(num).join(', ')}] (${r.design.K_order})`,
@@ -483,9 +547,13 @@ export class Bench {
     const sp = new Field({ path: 'reference.value_m', label: ref.type === 'constant' ? 'New setpoint value_m' : 'Hold a constant setpoint value_m', unit: 'm', kind: 'number',
       value: String(cur), min: tr.min, max: tr.max, hint: `within ${tr.min} … ${tr.max} m; takes effect at the next sample` });
     this.els.cr.replaceChildren(sp.wrap);
-    const params = s.controller?.parameters ?? this.design.parameters;
+    const params = s.controller?.parameters ?? this.design?.parameters ?? {};
     const gains = Object.entries(params).filter(([k, v]) => typeof v === 'number' && !k.startsWith('output_') && k !== 'operating_gap_m');
-    const gf = gains.map(([k, v]) => new Field({ path: `controller.parameters.${k}`, label: k, kind: 'number', value: String(v) }));
+    // with the limits of the server's table, checked before the change is sent
+    const gf = gains.map(([k, v]) => {
+      const p = this.ctype.parameters.find((x) => x.name === k);
+      return new Field(p ? { ...paramField(p, v, () => undefined), optional: false } : { path: `controller.parameters.${k}`, label: k, kind: 'number', value: String(v) });
+    });
     this.els.cg.replaceChildren(...gf.map((f) => f.wrap));
     (this.root.querySelector('form.change-gains') as HTMLElement).hidden = gf.length === 0;
     this.liveFields = [sp, ...gf];

@@ -67,6 +67,8 @@ export class History {
     }));
   }
 
+  private loadSeq = 0;
+
   async load() {
     const p = new URLSearchParams({ sort: this.sort, order: this.order, limit: String(PAGE), offset: String(this.offset) });
     const preset = (this.els.preset as HTMLSelectElement).value;
@@ -76,11 +78,14 @@ export class History {
     if (outcome) p.set('outcome', outcome);
     if (ctrl) p.set('controller_type', ctrl);
     this.els.error.textContent = '';
+    const seq = ++this.loadSeq;   // only the latest request's answer is shown (quick clicks overtake)
     try {
       const r = await api<{ runs: RunSummary[]; total: number }>('GET', `/api/runs?${p}`);
+      if (seq !== this.loadSeq) return;
       this.runs = r.runs;
       this.total = r.total;
     } catch (e) {
+      if (seq !== this.loadSeq) return;
       this.els.error.textContent = `Could not load the runs: ${(e as Error).message}`;
       return;
     }

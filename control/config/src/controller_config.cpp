@@ -2,12 +2,14 @@
 // named designs ("from_paper" shortcuts).
 #include "json_reader.h"
 
+#include "maglev/config/controller_schema.h"
 #include "maglev/config/experiment.h"
 #include "maglev/control/feedback_linearization.h"
 #include "maglev/control/linear_controller.h"
 #include "maglev/control/lqr_integral_observer.h"
 #include "maglev/control/open_loop.h"
 #include "maglev/control/pid_controller.h"
+#include "maglev/control/place.h"
 #include "maglev/control/state_feedback.h"
 
 namespace maglev::config {
@@ -65,11 +67,38 @@ struct Limits {
   double min, max;
 };
 
-// output_min/output_max, defaulting to the actuator range and refused outside it.
-Limits read_limits(ObjectReader& r, const ctl::NominalModel& model, json& out, Issues& issues) {
-  const Range range = between(model.input_min(), model.input_max());
-  const double lo = r.number("output_min", model.input_min(), range);
-  const double hi = r.number("output_max", model.input_max(), range);
+// A parameter's limits from the table (controller_schema.h).
+Range range_of(const ControllerParameter& p) {
+  Range r;
+  if (p.min) {
+    r.min = *p.min;
+    r.min_open = p.min_exclusive;
+  }
+  if (p.max) {
+    r.max = *p.max;
+    r.max_open = p.max_exclusive;
+  }
+  return r;
+}
+
+const ControllerParameter& param(const ControllerType& t, const std::string& name) {
+  for (const auto& p : t.parameters)
+    if (p.name == name) return p;
+  throw std::logic_error("controller parameter table: " + t.type + " has no " + name);
+}
+
+std::optional<double> number_default(const ControllerParameter& p) {
+  if (p.default_value.is_number()) return p.default_value.get<double>();
+  return std::nullopt;
+}
+
+// output_min/output_max, defaulting to the actuator range and refused outside it (the table's
+// limits), output_min below output_max.
+Limits read_limits(ObjectReader& r, const ControllerType& t, json& out, Issues& issues) {
+  const auto& pmin = param(t, "output_min");
+  const auto& pmax = param(t, "output_max");
+  const double lo = r.number("output_min", number_default(pmin), range_of(pmin));
+  const double hi = r.number("output_max", number_default(pmax), range_of(pmax));
   if (!std::isnan(lo) && !std::isnan(hi) && !(lo < hi))
     issues.add(r.child("output_min"), &out, "must be below output_max (" + num_text(hi) + ")");
   out["output_min"] = lo;
@@ -77,9 +106,11 @@ Limits read_limits(ObjectReader& r, const ctl::NominalModel& model, json& out, I
   return {lo, hi};
 }
 
-// Q as n diagonal weights or an n×n matrix.
-void read_weights(ObjectReader& r, const std::string& key, Eigen::Index n, ctl::Vector& diag,
-                  ctl::Matrix& full, json& out, Issues& issues) {
+// Q as n diagonal weights (each within the table's limits) or an n×n matrix.
+void read_weights(ObjectReader& r, const ControllerParameter& spec, ctl::Vector& diag, ctl::Matrix& full, json& out,
+                  Issues& issues) {
+  const std::string& key = spec.name;
+  const auto n = static_cast<Eigen::Index>(spec.length.value_or(0));
   const json* q = r.get(key);
   if (!q) {
     issues.add(r.child(key), nullptr, "is required: " + std::to_string(n) + " diagonal weights or an " +
@@ -94,18 +125,66 @@ void read_weights(ObjectReader& r, const std::string& key, Eigen::Index n, ctl::
                                       std::to_string(m->cols()));
     else if (m) full = *m;
   } else {
-    auto v = read_vector(*q, r.child(key), issues, static_cast<size_t>(n), non_negative());
+    auto v = read_vector(*q, r.child(key), issues, static_cast<size_t>(n), range_of(spec));
     if (v) diag = *v;
   }
   out[key] = *q;
 }
 
-void require_preset(const std::string& type, const ctl::NominalModel& model, const std::string& want,
-                    const std::string& path, Issues& issues) {
-  if (model.preset() != want) {
-    json t = type;
-    issues.add(path + ".type", &t, "is designed for preset " + want + " (its force law); this experiment's preset is " +
-                                       model.preset());
+void require_preset(const ControllerType& t, const ctl::NominalModel& model, const std::string& path, Issues& issues) {
+  for (const auto& p : t.presets)
+    if (p == model.preset()) return;
+  json type = t.type;
+  issues.add(path + ".type", &type, "is designed for preset " + join(t.presets) + " (its force law); this experiment's preset is " +
+                                        model.preset());
+}
+
+// A gain by pole placement on the linearization at `gap` in gap-first coordinates, augmented
+// with the integral of r − y for the integral law (the coordinates the laws use).
+ctl::Matrix placed_gain(const ctl::NominalModel& model, double gap, bool integral, const ctl::ComplexVector& poles) {
+  const ctl::Equilibrium eq = model.equilibrium(gap);
+  const ctl::StateSpace sys = ctl::to_gap_first(model.linearize(eq.x, eq.u).sys, ctl::gap_first_order(model));
+  ctl::Matrix A = sys.A, B = sys.B;
+  if (integral) {
+    const auto n = sys.A.rows();
+    A = ctl::Matrix::Zero(n + 1, n + 1);
+    A.topLeftCorner(n, n) = sys.A;
+    A.block(n, 0, 1, n) = -sys.C.row(0);
+    B = ctl::Matrix::Zero(n + 1, sys.B.cols());
+    B.topRows(n) = sys.B;
+  }
+  return ctl::place(A, B, poles).K;
+}
+
+// The gain of a designed law: K given ("gains"), poles given ("place"), else Q and R ("lqr").
+void read_gain(ObjectReader& r, const ControllerType& t, const ctl::NominalModel& model, double gap, bool integral,
+               std::optional<ctl::Matrix>& K, ctl::Vector& Q, ctl::Matrix& Q_full, double& R, json& out, Issues& issues) {
+  const auto& kspec = param(t, "K");
+  const auto& pspec = param(t, "poles");
+  if (const json* k = r.get("K")) {
+    auto v = read_vector(*k, r.child("K"), issues, kspec.length, range_of(kspec));
+    if (v) K = ctl::Matrix(v->transpose());
+    out["K"] = *k;
+  } else if (const json* pl = r.get("poles")) {
+    auto poles = read_poles(*pl, r.child("poles"), issues);
+    out["poles"] = *pl;
+    if (poles && pspec.length && static_cast<size_t>(poles->size()) != *pspec.length) {
+      issues.add(r.child("poles"), pl, "must have " + std::to_string(*pspec.length) + " poles (one per state" +
+                                           std::string(integral ? " and the integral" : "") + ")");
+    } else if (poles && !std::isnan(gap)) {
+      try {
+        K = placed_gain(model, gap, integral, *poles);
+      } catch (const ctl::DesignError& e) {
+        issues.add(r.child("poles"), pl, std::string("no design: ") + e.what());
+      } catch (const ctl::ParameterError& e) {
+        issues.add(r.child("operating_gap_m"), nullptr, e.what());
+      }
+    }
+  } else {
+    read_weights(r, param(t, "Q"), Q, Q_full, out, issues);
+    const auto& rspec = param(t, "R");
+    R = r.number("R", number_default(rspec), range_of(rspec));
+    out["R"] = R;
   }
 }
 
@@ -116,9 +195,9 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
   Issues issues;
   ObjectReader top(controller, path, issues);
   if (!top.ok()) issues.throw_if_any();
-  static const std::vector<std::string> types{"pd", "pid", "feedback-linearization", "fl-pi", "fl-switched",
-                                              "lqr-integral-observer", "state-feedback", "transfer-function",
-                                              "state-space", "open-loop"};
+  const std::vector<ControllerType> table = controller_types(model);
+  std::vector<std::string> types;
+  for (const auto& t : table) types.push_back(t.type);
   const std::string type = top.choice("type", types, std::nullopt);
   top.get("model");   // read by parse_experiment (the controller's model overrides)
 
@@ -154,11 +233,23 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
   json out = json::object();
   ObjectReader r(params, ppath, issues);
   std::unique_ptr<ctl::Controller> result;
-  auto num = [&](const std::string& key, std::optional<double> fallback, Range range = any()) {
-    const double v = r.number(key, fallback, range);
+  const ControllerType& spec = *find_controller_type(table, type);
+  // Every number and choice with its default and limits from the table.
+  auto num = [&](const std::string& key) {
+    const auto& p = param(spec, key);
+    const double v = r.number(key, number_default(p), range_of(p));
     out[key] = v;
     return v;
   };
+  auto pick = [&](const std::string& key) {
+    const auto& p = param(spec, key);
+    const std::string v = r.choice(key, p.choices, p.default_value.is_string()
+                                                       ? std::optional<std::string>(p.default_value.get<std::string>())
+                                                       : std::nullopt);
+    out[key] = v;
+    return v;
+  };
+  require_preset(spec, model, path, issues);
   auto build = [&](auto&& make) {
     if (!issues.empty()) return;
     try {
@@ -173,31 +264,27 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
   if (type == "pd" || type == "pid") {
     ctl::PidParams p;
     p.sample_time_s = Ts;
-    p.Kp = num("Kp", std::nullopt);
-    p.Td_s = num("Td_s", 0.0, non_negative());
-    if (type == "pid") p.Ti_s = num("Ti_s", std::nullopt, positive());
-    p.offset = num("offset", 0.0);
-    const std::string unit = r.choice("error_unit", {"m", "cm", "mm"}, "m");
-    out["error_unit"] = unit;
+    p.Kp = num("Kp");
+    p.Td_s = num("Td_s");
+    if (type == "pid") p.Ti_s = num("Ti_s");
+    p.offset = num("offset");
+    const std::string unit = pick("error_unit");
     p.error_scale = error_scale(unit);
-    const std::string don = r.choice("derivative_on", {"error", "measurement"}, "error");
-    out["derivative_on"] = don;
+    const std::string don = pick("derivative_on");
     p.derivative_on = don == "measurement" ? ctl::DerivativeOn::measurement : ctl::DerivativeOn::error;
-    p.derivative_filter_s = num("derivative_filter_s", 0.0, non_negative());
+    p.derivative_filter_s = num("derivative_filter_s");
     if (type == "pid") {
-      const std::string aw = r.choice("anti_windup", {"clamping", "back-calculation", "none"}, "clamping");
-      out["anti_windup"] = aw;
+      const std::string aw = pick("anti_windup");
       p.anti_windup = aw == "none" ? ctl::AntiWindup::none
                       : aw == "back-calculation" ? ctl::AntiWindup::back_calculation
                                                  : ctl::AntiWindup::clamping;
-      p.tracking_time_s = num("tracking_time_s", 0.0, non_negative());
+      p.tracking_time_s = num("tracking_time_s");
     }
-    const Limits l = read_limits(r, model, out, issues);
+    const Limits l = read_limits(r, spec, out, issues);
     p.output_min = l.min;
     p.output_max = l.max;
     build([&] { return std::make_unique<ctl::PidController>(p, type); });
   } else if (type == "feedback-linearization" || type == "fl-pi" || type == "fl-switched") {
-    require_preset(type, model, "ecp-730", path, issues);
     ctl::FeedbackLinearizationParams p;
     p.sample_time_s = Ts;
     if (model.preset() == "ecp-730") {
@@ -207,40 +294,33 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
       p.b_V_N_m4 = model.get("b_V_N_m4");
       p.c1_per_s = model.get("c1_per_s");
     }
-    p.k1 = num("k1", 1344.0, positive());
-    p.k2 = num("k2", 100.0, positive());
-    p.h1 = num("h1", 190.0, positive());
-    p.h2 = num("h2", 8360.0, positive());
+    p.k1 = num("k1");
+    p.k2 = num("k2");
+    p.h1 = num("h1");
+    p.h2 = num("h2");
     ctl::FlMode mode = ctl::FlMode::fl;
     if (type != "feedback-linearization") {
       mode = type == "fl-pi" ? ctl::FlMode::fl_pi : ctl::FlMode::fl_switched;
-      p.kp = num("kp", 9.751, non_negative());
-      p.ki = num("ki", 59.96, non_negative());
+      p.kp = num("kp");
+      p.ki = num("ki");
     }
     if (type == "fl-switched") {
-      p.lead_gain = num("lead_gain", 18.8286, positive());
-      p.lead_zero_rad_s = num("lead_zero_rad_s", 50.55, positive());
-      p.lead_pole_rad_s = num("lead_pole_rad_s", 100.0, positive());
-      p.e_band_m = num("e_band_m", 4e-4, positive());
-      p.de_band_m_per_s = num("de_band_m_per_s", 1e-3, positive());
+      p.lead_gain = num("lead_gain");
+      p.lead_zero_rad_s = num("lead_zero_rad_s");
+      p.lead_pole_rad_s = num("lead_pole_rad_s");
+      p.e_band_m = num("e_band_m");
+      p.de_band_m_per_s = num("de_band_m_per_s");
     }
-    const Limits l = read_limits(r, model, out, issues);
+    const Limits l = read_limits(r, spec, out, issues);
     p.output_min = l.min;
     p.output_max = l.max;
     build([&] { return std::make_unique<ctl::FeedbackLinearizationController>(p, mode); });
   } else if (type == "lqr-integral-observer") {
     ctl::LqrIntegralObserverParams p;
     p.sample_time_s = Ts;
-    const Eigen::Index n = model.states();
-    p.operating_gap_m = num("operating_gap_m", model.operating_gap_m(), between(model.gap_min_m(), model.gap_max_m()));
-    if (const json* k = r.get("K")) {
-      auto K = read_vector(*k, r.child("K"), issues, static_cast<size_t>(n + 1));
-      if (K) p.K = ctl::Matrix(K->transpose());
-      out["K"] = *k;
-    } else {
-      read_weights(r, "Q", n + 1, p.Q, p.Q_full, out, issues);
-      p.R = num("R", 1.0, positive());
-    }
+    const auto n = static_cast<Eigen::Index>(param(spec, "observer_poles").length.value_or(0)) + 1;
+    p.operating_gap_m = num("operating_gap_m");
+    read_gain(r, spec, model, p.operating_gap_m, true, p.K, p.Q, p.Q_full, p.R, out, issues);
     if (const json* op = r.get("observer_poles")) {
       auto poles = read_poles(*op, r.child("observer_poles"), issues);
       if (poles && poles->size() != n - 1)
@@ -251,42 +331,30 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
     } else {
       issues.add(r.child("observer_poles"), nullptr, "is required: " + std::to_string(n - 1) + " poles, each a number or [re, im]");
     }
-    const Limits l = read_limits(r, model, out, issues);
+    const Limits l = read_limits(r, spec, out, issues);
     p.output_min = l.min;
     p.output_max = l.max;
     build([&] { return std::make_unique<ctl::LqrIntegralObserverController>(model, p); });
   } else if (type == "state-feedback") {
     ctl::StateFeedbackParams p;
     p.sample_time_s = Ts;
-    const Eigen::Index n = model.states();
-    p.operating_gap_m = num("operating_gap_m", model.operating_gap_m(), between(model.gap_min_m(), model.gap_max_m()));
-    if (const json* k = r.get("K")) {
-      auto K = read_vector(*k, r.child("K"), issues, static_cast<size_t>(n));
-      if (K) p.K = ctl::Matrix(K->transpose());
-      out["K"] = *k;
-    } else {
-      read_weights(r, "Q", n, p.Q, p.Q_full, out, issues);
-      p.R = num("R", 1.0, positive());
-    }
-    p.velocity_filter_tau_s = num("velocity_filter_tau_s", 0.004, non_negative());
-    const std::string form = r.choice("reference_form", {"equilibrium", "error"}, "equilibrium");
-    out["reference_form"] = form;
+    p.operating_gap_m = num("operating_gap_m");
+    read_gain(r, spec, model, p.operating_gap_m, false, p.K, p.Q, p.Q_full, p.R, out, issues);
+    p.velocity_filter_tau_s = num("velocity_filter_tau_s");
+    const std::string form = pick("reference_form");
     p.reference_form = form == "error" ? ctl::ReferenceForm::error : ctl::ReferenceForm::equilibrium;
-    const Limits l = read_limits(r, model, out, issues);
+    const Limits l = read_limits(r, spec, out, issues);
     p.output_min = l.min;
     p.output_max = l.max;
     build([&] { return std::make_unique<ctl::StateFeedbackController>(model, p); });
   } else if (type == "transfer-function" || type == "state-space") {
     ctl::LinearControllerParams p;
     p.sample_time_s = Ts;
-    p.offset = num("offset", 0.0);
-    const std::string unit = r.choice("error_unit", {"m", "cm", "mm"}, "m");
-    out["error_unit"] = unit;
+    p.offset = num("offset");
+    const std::string unit = pick("error_unit");
     p.error_scale = error_scale(unit);
-    const std::string domain = r.choice("domain", {"continuous", "discrete"}, "continuous");
-    out["domain"] = domain;
-    const std::string method = r.choice("discretization", {"tustin", "zoh"}, "tustin");
-    out["discretization"] = method;
+    const std::string domain = pick("domain");
+    const std::string method = pick("discretization");
     p.method = method == "zoh" ? ctl::Discretization::zoh : ctl::Discretization::tustin;
     const double dt = domain == "discrete" ? Ts : 0.0;
     if (type == "transfer-function") {
@@ -328,15 +396,13 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
           else tf.num = ctl::Vector::Zero(1);
         }
       }
-      const std::string input = r.choice("input", {"error"}, "error");
-      out["input"] = input;
-      const Limits l = read_limits(r, model, out, issues);
+      pick("input");
+      const Limits l = read_limits(r, spec, out, issues);
       p.output_min = l.min;
       p.output_max = l.max;
       build([&] { return std::make_unique<ctl::LinearController>(tf, p); });
     } else {
-      const std::string input = r.choice("input", {"error", "reference-and-measurement"}, "error");
-      out["input"] = input;
+      const std::string input = pick("input");
       p.input = input == "error" ? ctl::LinearInput::error : ctl::LinearInput::reference_and_measurement;
       const Eigen::Index m = input == "error" ? 1 : 2;
       ctl::StateSpace sys;
@@ -375,7 +441,7 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
         sys.C = *mats[2];
         sys.D = *mats[3];
       }
-      const Limits l = read_limits(r, model, out, issues);
+      const Limits l = read_limits(r, spec, out, issues);
       p.output_min = l.min;
       p.output_max = l.max;
       build([&] { return std::make_unique<ctl::LinearController>(sys, p); });
@@ -394,7 +460,7 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
         for (const auto& i : e.issues()) issues.list().push_back(i);
       }
     }
-    const Limits l = read_limits(r, model, out, issues);
+    const Limits l = read_limits(r, spec, out, issues);
     build([&] { return std::make_unique<ctl::OpenLoopController>(std::move(profile), Ts, l.min, l.max); });
   }
   r.finish();
