@@ -33,6 +33,12 @@ json LiveRun::apply_change(const json& change) {
     json expanded;
     auto ref = config::parse_reference(merged, experiment_.controller_model->operating_gap_m(), &expanded,
                                        "reference", "_m");
+    const double Ts = loop_->sample_time_s();
+    const auto& m = *experiment_.controller_model;
+    if (auto why = config::reference_outside_travel(*ref, static_cast<double>(loop_->samples_done()) * Ts,
+                                                    static_cast<double>(loop_->samples_total()) * Ts, Ts,
+                                                    m.gap_min_m(), m.gap_max_m()))
+      throw config::ConfigError({{"reference", patch.dump(), *why}});
     loop_->set_reference(*ref);
     reference_ = std::move(ref);
     reference_json_ = expanded;

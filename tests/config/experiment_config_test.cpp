@@ -121,10 +121,10 @@ TEST(ExperimentConfig, DefaultsAreMadeExplicit) {
 TEST(ExperimentConfig, EveryReferenceTypeParses) {
   const char* refs[] = {
       R"({"type": "constant", "value_m": 0.005})",
-      R"({"type": "steps", "initial_m": 0.009, "steps": [{"time_s": 5, "value_m": 0.010}, {"time_s": 15, "value_m": 0.008}]})",
-      R"({"type": "sine", "offset_m": 0.009, "amplitude_m": 0.001, "period_s": 40})",
+      R"({"type": "steps", "initial_m": 0.004, "steps": [{"time_s": 5, "value_m": 0.005}, {"time_s": 15, "value_m": 0.003}]})",
+      R"({"type": "sine", "offset_m": 0.005, "amplitude_m": 0.001, "period_s": 40})",
       R"({"type": "square", "offset_m": 0.005, "amplitude_m": 0.0005, "period_s": 2, "duty": 0.5})",
-      R"({"type": "trapezoid", "offset_m": 0.01, "amplitude_m": 0.01, "start_s": 1, "rise_s": 2, "hold_s": 3, "fall_s": 2})",
+      R"({"type": "trapezoid", "offset_m": 0.003, "amplitude_m": 0.002, "start_s": 1, "rise_s": 2, "hold_s": 3, "fall_s": 2})",
       R"({"type": "ramp", "offset_m": 0.005, "slope_m_per_s": 0.0001, "start_s": 1, "end_s": 5})",
       R"({"type": "chirp", "offset_m": 0.005, "amplitude_m": 0.0002, "f0_Hz": 0.1, "f1_Hz": 5, "duration_s": 20, "method": "logarithmic"})",
       R"({"type": "prbs", "offset_m": 0.005, "amplitude_m": 0.0002, "bit_period_s": 0.05, "order": 7, "seed": 3})"};
@@ -137,8 +137,39 @@ TEST(ExperimentConfig, EveryReferenceTypeParses) {
   json doc = base();
   doc["reference"] = json::parse(refs[1]);
   auto ex = parse_experiment(doc);
-  EXPECT_DOUBLE_EQ(ex.reference->value(4.999), 0.009);
-  EXPECT_DOUBLE_EQ(ex.reference->value(5.0), 0.010);
+  EXPECT_DOUBLE_EQ(ex.reference->value(4.999), 0.004);
+  EXPECT_DOUBLE_EQ(ex.reference->value(5.0), 0.005);
+}
+
+// A setpoint the ball cannot reach is refused at "reference", with the first time and value
+// outside the preset's travel (cauca-lowcost: 1 to 8 mm); the bounds themselves are accepted.
+TEST(ExperimentConfig, ReferenceOutsideTheTravelIsRefused) {
+  const std::pair<const char*, const char*> cases[] = {
+      {R"({"type": "constant", "value_m": -1})", "reaches -1 m at t = 0 s"},
+      {R"({"type": "steps", "initial_m": 0.005, "steps": [{"time_s": 0.5, "value_m": 0.009}]})", "reaches 0.009 m at t = 0.5 s"},
+      {R"({"type": "ramp", "offset_m": 0.005, "slope_m_per_s": 0.01})", "at t = 0.301 s"},
+      {R"({"type": "sine", "offset_m": 0.005, "amplitude_m": 0.004, "period_s": 0.8})", "outside the travel [0.001, 0.008] m"},
+  };
+  for (const auto& [r, want] : cases) {
+    json doc = base();
+    doc["reference"] = json::parse(r);
+    doc["duration_s"] = 1;
+    try {
+      parse_experiment(doc);
+      ADD_FAILURE() << "accepted " << r;
+    } catch (const ConfigError& e) {
+      ASSERT_EQ(e.issues().size(), 1u) << e.what();
+      EXPECT_EQ(e.issues()[0].path, "reference") << e.what();
+      EXPECT_NE(std::string(e.what()).find(want), std::string::npos) << e.what();
+    }
+  }
+  json doc = base();
+  doc["duration_s"] = 1;
+  doc["reference"] = json::parse(R"({"type": "steps", "initial_m": 0.001, "steps": [{"time_s": 0.5, "value_m": 0.008}]})");
+  EXPECT_NO_THROW(parse_experiment(doc));
+  // A ramp that would leave only after the run ends is accepted.
+  doc["reference"] = json::parse(R"({"type": "ramp", "offset_m": 0.005, "slope_m_per_s": 0.002})");
+  EXPECT_NO_THROW(parse_experiment(doc));
 }
 
 TEST(ExperimentConfig, EveryControllerTypeParses) {

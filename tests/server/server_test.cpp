@@ -213,6 +213,10 @@ TEST_F(ServerTest, PauseResumeStopAndControllerChange) {
   auto bad_ref = c.post("/api/sessions/" + id + "/changes", json{{"reference", {{"value_m", "high"}}}});
   EXPECT_EQ(bad_ref.status, 400);
   EXPECT_NE(bad_ref.body.find("reference.value_m"), std::string::npos) << bad_ref.body;
+  // A setpoint outside the travel is refused (and not recorded: the run keeps one change).
+  auto far = c.post("/api/sessions/" + id + "/changes", json{{"reference", {{"value_m", -1.0}}}});
+  EXPECT_EQ(far.status, 400);
+  EXPECT_NE(far.body.find("outside the travel"), std::string::npos) << far.body;
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   auto s = c.post("/api/sessions/" + id + "/stop");
   ASSERT_EQ(s.status, 200);

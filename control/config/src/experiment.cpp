@@ -223,6 +223,10 @@ Experiment parse_experiment(const json& document, const ParseOptions& options) {
       json e;
       ex.reference = parse_reference(*reference, nominal ? nominal->operating_gap_m() : 0.0, &e, "reference", "_m");
       out["reference"] = e;
+      if (nominal && !std::isnan(ex.sample_time_s) && !std::isnan(ex.duration_s))
+        if (auto why = reference_outside_travel(*ex.reference, 0.0, ex.duration_s, ex.sample_time_s,
+                                                nominal->gap_min_m(), nominal->gap_max_m()))
+          issues.add("reference", reference, *why);
     } catch (const ConfigError& e) {
       for (const auto& i : e.issues()) issues.list().push_back(i);
     }
@@ -230,6 +234,20 @@ Experiment parse_experiment(const json& document, const ParseOptions& options) {
   issues.throw_if_any();
   ex.document = out;
   return ex;
+}
+
+std::optional<std::string> reference_outside_travel(const ctl::Reference& reference, double from_s, double to_s,
+                                                    double sample_time_s, double gap_min_m, double gap_max_m) {
+  const auto first = static_cast<long>(std::ceil(from_s / sample_time_s - 1e-9));
+  const auto end = static_cast<long>(std::lround(to_s / sample_time_s));
+  for (long k = std::max(0L, first); k < end; ++k) {
+    const double t = static_cast<double>(k) * sample_time_s;
+    const double r = reference.value(t);
+    if (!(r >= gap_min_m && r <= gap_max_m))
+      return "reaches " + num_text(r) + " m at t = " + num_text(t) + " s, outside the travel [" + num_text(gap_min_m) +
+             ", " + num_text(gap_max_m) + "] m of the preset";
+  }
+  return std::nullopt;
 }
 
 json metrics_to_json(const ctl::Metrics& m) {

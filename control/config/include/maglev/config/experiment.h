@@ -13,6 +13,7 @@
 #include <map>
 #include <memory>
 #include <stdexcept>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -98,6 +99,13 @@ std::unique_ptr<control::Reference> parse_reference(const json& reference, doubl
                                                     json* expanded,
                                                     const std::string& path = "reference",
                                                     const std::string& unit_suffix = "_m");
+
+// Where a gap reference leaves the travel [gap_min_m, gap_max_m] at the samples t = k·Ts,
+// from_s <= t < to_s: a message naming the first such time and value, or nothing when it stays
+// inside (bounds included). A setpoint the ball cannot reach is bad input, refused at its path.
+std::optional<std::string> reference_outside_travel(const control::Reference& reference, double from_s,
+                                                    double to_s, double sample_time_s, double gap_min_m,
+                                                    double gap_max_m);
 
 // The named paper designs of a preset ("from_paper" shortcuts): {type, name, parameters}.
 json paper_designs(const std::string& preset);
