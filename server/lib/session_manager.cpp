@@ -5,6 +5,7 @@
 
 #include <sodium.h>
 
+#include <array>
 #include <cmath>
 #include <cstring>
 
@@ -386,10 +387,18 @@ void SessionManager::send_frame(LabSession& s, clock_type::time_point now) {
   put<std::uint64_t>(*frame, 8, static_cast<std::uint64_t>(from));
   put<std::uint32_t>(*frame, 16, static_cast<std::uint32_t>(to - from));
   char* out = frame->data() + kFrameHeader;
-  for (long r = from; r < to; ++r)
+  // Row-major out of the column store: the column pointers once per frame, not per value.
+  std::array<const double*, 64> col{};
+  std::vector<const double*> many;
+  const double** cp = col.data();
+  if (cols > col.size()) {
+    many.resize(cols);
+    cp = many.data();
+  }
+  for (size_t c = 0; c < cols; ++c) cp[c] = trace.column(c).data();
+  for (size_t r = static_cast<size_t>(from); r < static_cast<size_t>(to); ++r)
     for (size_t c = 0; c < cols; ++c) {
-      const double v = trace.column(c)[static_cast<size_t>(r)];
-      std::memcpy(out, &v, 8);
+      std::memcpy(out, cp[c] + r, 8);
       out += 8;
     }
   s.frame_from_ = to;
