@@ -37,6 +37,7 @@ set(MAGLEV_VERSION "${PROJECT_VERSION}")
 add_subdirectory(control)
 add_subdirectory(control/config)
 add_subdirectory(sim)
+add_subdirectory(grading)
 add_subdirectory(server)
 
 option(MAGLEV_BENCH "Build the benchmarks of bench/" ON)

@@ -16,3 +16,7 @@ target_link_libraries(load_generator PRIVATE Boost::system Threads::Threads nloh
 add_executable(store_benchmark store_benchmark.cpp)
 target_compile_definitions(store_benchmark PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(store_benchmark PRIVATE maglev_server benchmark::benchmark maglev_warnings)
+
+# Grading: 100 submissions × 5 plants × a 10 s experiment, in parallel (issue 7).
+add_executable(grading_benchmark grading_benchmark.cpp)
+target_link_libraries(grading_benchmark PRIVATE maglev_grading benchmark::benchmark maglev_warnings)

@@ -9,6 +9,8 @@ add_executable(config_tests ${CONFIG_TEST_SOURCES})
 target_link_libraries(config_tests PRIVATE maglev_control_config GTest::gtest_main maglev_warnings)
 gtest_discover_tests(config_tests DISCOVERY_TIMEOUT 60)
 
+add_subdirectory(grading)
+
 # The command line, run as a user runs it.
 add_subdirectory(cli)
 

@@ -1,0 +1,317 @@
+// Parsing and validation of assignment specs (docs/grading.md). The experiment parts (plant,
+// reference, timing) are checked by the experiment parser itself, on the documents the grader
+// will run with a placeholder controller, and its problems are reported under the spec's paths.
+#include "maglev/grading/assignment.h"
+
+#include "json_reader.h"   // control/config/src: the experiment parser's strict reader
+
+#include "maglev/config/controller_schema.h"
+#include "maglev/sim/simulated_rig.h"
+
+#include <algorithm>
+#include <set>
+
+namespace maglev::grading {
+
+using config::ConfigIssue;
+using config::detail::Issues;
+using config::detail::ObjectReader;
+using config::detail::index_path;
+using config::detail::join;
+
+namespace {
+
+std::string summary(GradingError::Kind kind, const std::vector<ConfigIssue>& issues) {
+  std::string s = kind == GradingError::Kind::assignment ? "assignment spec refused (" : "submission refused (";
+  s += std::to_string(issues.size()) + (issues.size() == 1 ? " problem): " : " problems): ");
+  for (size_t k = 0; k < issues.size(); ++k) {
+    const auto& i = issues[k];
+    s += (k ? "; " : "") + i.path + (i.value.empty() ? "" : " = " + i.value) + ": " + i.message;
+  }
+  return s;
+}
+
+// A controller that builds on every preset, to check the experiment parts of the spec alone.
+const json& placeholder_controller() {
+  static const json c = {{"type", "open-loop"},
+                         {"parameters", {{"profile", {{"type", "constant"}, {"value", 0.0}}}}}};
+  return c;
+}
+
+bool starts_with(const std::string& s, const std::string& prefix) { return s.rfind(prefix, 0) == 0; }
+
+// The step metrics are null unless the reference is piecewise constant.
+bool is_step_metric(const std::string& m) {
+  return m == "overshoot_pct" || m == "rise_time_s" || m == "settling_time_s";
+}
+const std::vector<std::string>& piecewise_constant_references() {
+  static const std::vector<std::string> r{"constant", "steps", "square", "prbs"};
+  return r;
+}
+
+}  // namespace
+
+GradingError::GradingError(Kind kind, std::vector<ConfigIssue> issues)
+    : std::runtime_error(summary(kind, issues)), kind_(kind), issues_(std::move(issues)) {}
+
+json GradingError::to_json() const {
+  json list = json::array();
+  for (const auto& i : issues_) {
+    json v = nullptr;
+    if (!i.value.empty()) v = json::parse(i.value, nullptr, false);
+    list.push_back({{"path", i.path}, {"value", v}, {"message", i.message}});
+  }
+  return {{"error", what()}, {"issues", list}};
+}
+
+std::string to_string(Comparison c) {
+  switch (c) {
+    case Comparison::at_most: return "at_most";
+    case Comparison::at_least: return "at_least";
+    case Comparison::abs_at_most: return "abs_at_most";
+  }
+  return "at_most";
+}
+
+double Assignment::max_points() const {
+  double s = 0.0;
+  for (const auto& c : rubric) s += c.points;
+  return s;
+}
+
+// The laws of the controller-parameter table (controller_schema.h) valid for `preset`; every
+// law of any preset when the preset is not known (so the message still lists them).
+std::vector<std::string> controller_types(const std::string& preset) {
+  std::vector<std::string> out;
+  const auto& names = control::preset_names();
+  const bool known = std::find(names.begin(), names.end(), preset) != names.end();
+  for (const auto& p : names) {
+    if (known && p != preset) continue;
+    const auto model = control::make_nominal_model(std::string(p));
+    for (const auto& t : config::controller_types(*model))
+      if (std::find(t.presets.begin(), t.presets.end(), model->preset()) != t.presets.end() &&
+          std::find(out.begin(), out.end(), t.type) == out.end())
+        out.push_back(t.type);
+  }
+  return out;
+}
+
+std::vector<std::string> metric_names() {
+  std::vector<std::string> names;
+  const json m = config::metrics_to_json(control::Metrics{});
+  for (auto it = m.begin(); it != m.end(); ++it) names.push_back(it.key());
+  return names;
+}
+
+Assignment parse_assignment(const json& spec) {
+  Issues issues;
+  auto refuse = [&] { throw GradingError(GradingError::Kind::assignment, issues.list()); };
+  ObjectReader top(spec, "", issues);
+  if (!top.ok()) refuse();
+  Assignment a;
+  json out = json::object();
+
+  for (const char* key : {"name", "description"})
+    if (const json* v = top.get(key)) {
+      if (!v->is_string()) issues.add(key, v, "must be a string");
+      else out[key] = *v;
+    }
+  if (out.contains("name")) a.name = out["name"].get<std::string>();
+
+  std::vector<std::string> presets(control::preset_names().begin(), control::preset_names().end());
+  a.preset = top.choice("preset", presets, std::nullopt);
+  out["preset"] = a.preset;
+
+  // ---- allowed controller types
+  const auto types = controller_types(a.preset);
+  if (const json* t = top.get("allowed_controller_types")) {
+    if (!t->is_array() || t->empty()) {
+      issues.add("allowed_controller_types", t, "must be a non-empty array of controller types (" + join(types) + ")");
+    } else {
+      for (size_t k = 0; k < t->size(); ++k) {
+        const json& v = (*t)[k];
+        if (!v.is_string() || std::find(types.begin(), types.end(), v.get<std::string>()) == types.end()) {
+          issues.add(index_path("allowed_controller_types", k), &v, "must be one of " + join(types));
+        } else if (std::find(a.allowed_controller_types.begin(), a.allowed_controller_types.end(),
+                             v.get<std::string>()) != a.allowed_controller_types.end()) {
+          issues.add(index_path("allowed_controller_types", k), &v, "is listed twice");
+        } else {
+          a.allowed_controller_types.push_back(v.get<std::string>());
+        }
+      }
+    }
+  } else {
+    issues.add("allowed_controller_types", nullptr, "is required: a non-empty array of controller types (" + join(types) + ")");
+  }
+  out["allowed_controller_types"] = a.allowed_controller_types;
+
+  const auto mce = top.integer("max_contact_events", 0, 0, 1000000);
+  a.max_contact_events = mce ? static_cast<long>(*mce) : 0;
+  out["max_contact_events"] = a.max_contact_events;
+
+  // ---- the nominal experiment: plant (without its preset), reference, timing
+  json nominal_plant = json::object();
+  if (const json* p = top.get("plant")) {
+    ObjectReader pr(*p, "plant", issues);
+    for (const char* key : {"parameters", "seed", "initial_state"})
+      if (const json* v = pr.get(key)) nominal_plant[key] = *v;
+    pr.finish();   // plant.preset is refused here: the preset is the spec's top-level "preset"
+  }
+  json nominal_doc = json::object();
+  for (const char* key : {"reference", "duration_s", "sample_time_s", "metrics_window"})
+    if (const json* v = top.get(key)) nominal_doc[key] = *v;
+  json reference_expanded;
+  std::string reference_type;
+  if (top.has("reference") && spec["reference"].is_object() && spec["reference"].contains("type") &&
+      spec["reference"]["type"].is_string())
+    reference_type = spec["reference"]["type"].get<std::string>();
+
+  const bool preset_ok = !a.preset.empty();
+  bool nominal_ok = false;
+  if (preset_ok) {
+    json plant = nominal_plant;
+    plant["preset"] = a.preset;
+    nominal_doc["plant"] = plant;
+    json doc = nominal_doc;
+    doc["controller"] = placeholder_controller();
+    try {
+      const auto ex = config::parse_experiment(doc, sim::parse_options());
+      json expanded = ex.document;
+      expanded.erase("controller");
+      a.plant_documents.push_back(nominal_doc);
+      nominal_ok = true;
+      for (auto it = expanded.begin(); it != expanded.end(); ++it)
+        if (it.key() != "name" && it.key() != "description") out[it.key()] = it.value();
+      out["plant"].erase("preset");
+    } catch (const config::ConfigError& e) {
+      for (auto i : e.issues()) {
+        if (i.path == "plant.preset") continue;
+        issues.list().push_back(std::move(i));
+      }
+    }
+  }
+  // The parser reports a missing reference/duration under these paths already; nothing more.
+
+  // ---- hidden plants
+  json hidden_out = json::array();
+  if (const json* h = top.get("hidden_plants")) {
+    if (!h->is_array()) {
+      issues.add("hidden_plants", h, "must be an array of hidden plants {\"seed\", \"variations\", \"parameters\"}");
+    } else {
+      std::set<std::string> names{"nominal"};
+      for (size_t k = 0; k < h->size(); ++k) {
+        const std::string path = index_path("hidden_plants", k);
+        ObjectReader hr((*h)[k], path, issues);
+        if (!hr.ok()) continue;
+        HiddenPlant hp;
+        hp.name = "hidden-" + std::to_string(k + 1);
+        if (const json* n = hr.get("name")) {
+          if (!n->is_string() || n->get<std::string>().empty()) issues.add(path + ".name", n, "must be a non-empty string");
+          else hp.name = n->get<std::string>();
+        }
+        if (!names.insert(hp.name).second)
+          issues.add(path + ".name", nullptr, "\"" + hp.name + "\" names another plant already (names must be unique, and not \"nominal\")");
+        const auto seed = hr.integer("seed", std::nullopt, 0, (1LL << 53));
+        if (seed) hp.seed = static_cast<std::uint64_t>(*seed);
+        bool shape_ok = seed.has_value();
+        if (const json* v = hr.get("parameters")) {
+          if (!v->is_object()) {
+            issues.add(path + ".parameters", v, "must be a JSON object of parameter names to numbers");
+            shape_ok = false;
+          } else {
+            hp.parameters = *v;
+          }
+        }
+        if (const json* v = hr.get("variations")) {
+          if (!v->is_object()) {
+            issues.add(path + ".variations", v, "must be a JSON object of parameter names to relative spreads in [0, 0.5]");
+            shape_ok = false;
+          } else {
+            hp.variations = *v;
+          }
+        }
+        hr.finish();
+        if (!shape_ok || !preset_ok) continue;
+
+        json plant = nominal_plant;
+        plant["preset"] = a.preset;
+        json params = plant.contains("parameters") && plant["parameters"].is_object() ? plant["parameters"] : json::object();
+        for (auto it = hp.parameters.begin(); it != hp.parameters.end(); ++it) params[it.key()] = it.value();
+        plant["parameters"] = params;
+        plant["seed"] = hp.seed;
+        plant["variations"] = hp.variations;
+        json doc = nominal_doc;
+        doc["plant"] = plant;
+        json check = doc;
+        check["controller"] = placeholder_controller();
+        json hout = {{"name", hp.name}, {"seed", hp.seed}, {"parameters", hp.parameters}, {"variations", hp.variations}};
+        try {
+          const auto ex = config::parse_experiment(check, sim::parse_options());
+          hp.varied = ex.plant.varied;
+          if (nominal_ok) a.plant_documents.push_back(doc);
+        } catch (const config::ConfigError& e) {
+          // Only this plant's own fields: the nominal plant's problems are reported once, above.
+          for (auto i : e.issues()) {
+            if (starts_with(i.path, "plant.variations") || i.path == "plant.seed") {
+              i.path = path + i.path.substr(std::string("plant").size());
+            } else if (starts_with(i.path, "plant.parameters.")) {
+              const std::string key = i.path.substr(std::string("plant.parameters.").size());
+              if (!hp.parameters.contains(key)) continue;
+              i.path = path + ".parameters." + key;
+            } else {
+              continue;
+            }
+            issues.list().push_back(std::move(i));
+          }
+        }
+        hidden_out.push_back(hout);
+        a.hidden_plants.push_back(std::move(hp));
+      }
+    }
+  }
+  out["hidden_plants"] = hidden_out;
+
+  // ---- rubric
+  const std::vector<std::string> metrics = metric_names();
+  const std::vector<std::string> comparisons{"at_most", "at_least", "abs_at_most"};
+  json rubric_out = json::array();
+  if (const json* r = top.get("rubric")) {
+    if (!r->is_array() || r->empty()) {
+      issues.add("rubric", r, "must be a non-empty array of criteria {\"metric\", \"comparison\", \"bound\", \"points\"}");
+    } else {
+      for (size_t k = 0; k < r->size(); ++k) {
+        const std::string path = index_path("rubric", k);
+        ObjectReader cr((*r)[k], path, issues);
+        if (!cr.ok()) continue;
+        Criterion c;
+        c.metric = cr.choice("metric", metrics, std::nullopt);
+        const std::string cmp = cr.choice("comparison", comparisons, std::nullopt);
+        c.comparison = cmp == "at_least" ? Comparison::at_least
+                       : cmp == "abs_at_most" ? Comparison::abs_at_most : Comparison::at_most;
+        c.bound = cr.number("bound", std::nullopt, cmp == "abs_at_most" ? config::detail::non_negative()
+                                                                        : config::detail::any());
+        c.points = cr.number("points", std::nullopt, config::detail::non_negative());
+        cr.finish();
+        if (is_step_metric(c.metric) && !reference_type.empty()) {
+          const auto& pc = piecewise_constant_references();
+          if (std::find(pc.begin(), pc.end(), reference_type) == pc.end())
+            issues.add(path + ".metric", &(*r)[k]["metric"],
+                       "is never defined with a " + reference_type + " reference (step metrics need a reference of type " +
+                           join(pc) + ")");
+        }
+        rubric_out.push_back({{"metric", c.metric}, {"comparison", cmp}, {"bound", c.bound}, {"points", c.points}});
+        a.rubric.push_back(c);
+      }
+    }
+  } else {
+    issues.add("rubric", nullptr, "is required: a non-empty array of criteria {\"metric\", \"comparison\", \"bound\", \"points\"}");
+  }
+  out["rubric"] = rubric_out;
+
+  top.finish();
+  if (!issues.empty()) refuse();
+  a.spec = out;
+  return a;
+}
+
+}  // namespace maglev::grading
