@@ -17,5 +17,7 @@ int replicate(int argc, char** argv);
 int identify(int argc, char** argv);
 int serve(int argc, char** argv);
 int users(int argc, char** argv);
+int backup(int argc, char** argv);
+int healthcheck(int argc, char** argv);
 
 }  // namespace maglev::cli

@@ -1,6 +1,7 @@
 // maglev-lab: the command line of the lab. Subcommands arrive with their issues; today:
 //   maglev-lab design DOC.json     linearization, poles and gains of a design document
 //   maglev-lab serve / users     the lab server and its account commands
+//   maglev-lab backup / healthcheck    online database backup; the container's health probe
 //   maglev-lab version
 #include "commands.h"
 
@@ -38,6 +39,11 @@ constexpr const char* kUsage =
     "                    run the lab server (HTTP, WebSocket, SQLite); serve --help lists options\n"
     "  users list | create NAME ROLE | reset-password NAME\n"
     "                    the administrator's account commands (same --database as serve)\n"
+    "  backup --database SRC --output DEST\n"
+    "                    online backup of the database into the new file DEST (SQLite's backup\n"
+    "                    API) while a server keeps writing; refuses a DEST that exists\n"
+    "  healthcheck [--port N]\n"
+    "                    exit 0 when the server (serve options or MAGLEV_*) answers /healthz\n"
     "  version           print the version\n"
     "  help              this text\n";
 
@@ -92,6 +98,8 @@ int main(int argc, char** argv) {
   if (cmd == "identify") return identify(argc, argv);
   if (cmd == "serve") return serve(argc, argv);
   if (cmd == "users") return users(argc, argv);
+  if (cmd == "backup") return backup(argc, argv);
+  if (cmd == "healthcheck") return healthcheck(argc, argv);
   if (cmd == "version" || cmd == "--version") {
     std::cout << "maglev-lab " << MAGLEV_VERSION << "\n";
     return 0;
