@@ -6,7 +6,9 @@
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <fstream>
+#include <vector>
 
 using namespace maglev;
 
@@ -60,24 +62,28 @@ sim::IntegratorOptions adaptive(double rtol) {
   return o;
 }
 
+// The least of the repetitions' means, beside Google Benchmark's mean and median: on a shared
+// machine interference only adds time, so the minimum is the run least disturbed by it.
+double min_of(const std::vector<double>& v) { return v.empty() ? 0.0 : *std::min_element(v.begin(), v.end()); }
+
 }  // namespace
 
-BENCHMARK_CAPTURE(run10s, cauca_table4_rk4, std::string("cauca_pd_table4.json"), rk4(1))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, ecp_switched_rk4, std::string("ecp_fl_switched.json"), rk4(1))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, quanser_cori_rk4, std::string("quanser_cori_steps.json"), rk4(1))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, quanser_crem_rk4, std::string("quanser_crem_steps.json"), rk4(1))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(run10s, cauca_table4_rk4, std::string("cauca_pd_table4.json"), rk4(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, ecp_switched_rk4, std::string("ecp_fl_switched.json"), rk4(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, quanser_cori_rk4, std::string("quanser_cori_steps.json"), rk4(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, quanser_crem_rk4, std::string("quanser_crem_steps.json"), rk4(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 // The same four runs with the plain integration.
-BENCHMARK_CAPTURE(run10s, cauca_table4_rk4_plain, std::string("cauca_pd_table4.json"), plain(1))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, ecp_switched_rk4_plain, std::string("ecp_fl_switched.json"), plain(1))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, quanser_cori_rk4_plain, std::string("quanser_cori_steps.json"), plain(1))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, quanser_crem_rk4_plain, std::string("quanser_crem_steps.json"), plain(1))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(run10s, cauca_table4_rk4_plain, std::string("cauca_pd_table4.json"), plain(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, ecp_switched_rk4_plain, std::string("ecp_fl_switched.json"), plain(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, quanser_cori_rk4_plain, std::string("quanser_cori_steps.json"), plain(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, quanser_crem_rk4_plain, std::string("quanser_crem_steps.json"), plain(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 // A run that keeps hitting the stops (PD Table 3 swings between them): the samples with a
 // contact are integrated twice (without, then with rootfinding), the worst case of the scheme.
-BENCHMARK_CAPTURE(run10s, cauca_table3_contacts_rk4, std::string("cauca_pd_table3.json"), rk4(1))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, cauca_table3_contacts_rk4_plain, std::string("cauca_pd_table3.json"), plain(1))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(run10s, cauca_table3_contacts_rk4, std::string("cauca_pd_table3.json"), rk4(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, cauca_table3_contacts_rk4_plain, std::string("cauca_pd_table3.json"), plain(1))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 // The alternatives, on the quanser CORi run.
-BENCHMARK_CAPTURE(run10s, quanser_cori_rk4_x4, std::string("quanser_cori_steps.json"), rk4(4))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, quanser_cori_erk_adaptive_1e6, std::string("quanser_cori_steps.json"), adaptive(1e-6))->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(run10s, quanser_cori_erk_adaptive_1e9, std::string("quanser_cori_steps.json"), adaptive(1e-9))->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(run10s, quanser_cori_rk4_x4, std::string("quanser_cori_steps.json"), rk4(4))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, quanser_cori_erk_adaptive_1e6, std::string("quanser_cori_steps.json"), adaptive(1e-6))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(run10s, quanser_cori_erk_adaptive_1e9, std::string("quanser_cori_steps.json"), adaptive(1e-9))->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 
 BENCHMARK_MAIN();
