@@ -9,102 +9,17 @@
 // both files taken mid-write may be torn), and a backup that returned before its copy was whole,
 // or copied pages of two moments, fails the trace and integrity comparisons below.
 #include "lab_client.h"
+#include "server_process.h"
 
 #include <gtest/gtest.h>
 
-#include <csignal>
-#include <fcntl.h>
-#include <fstream>
-#include <poll.h>
-#include <regex>
-#include <sys/wait.h>
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
 
 using namespace lab_test;
 
 namespace {
-
-// The real maglev-lab binary as a child process; its stdout is read line by line.
-class LabProcess {
- public:
-  LabProcess(const std::string& db, const std::string& web_root) {
-    int fds[2];
-    if (pipe(fds) != 0) throw std::runtime_error("pipe");
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(fds[1], 1);
-      close(fds[0]);
-      close(fds[1]);
-      const std::string mig = migrations_dir();
-      execl(MAGLEV_LAB_BIN, MAGLEV_LAB_BIN, "serve", "--port", "0", "--database", db.c_str(), "--migrations",
-            mig.c_str(), "--web-root", web_root.c_str(), "--password-cost", "minimal", "--max-sessions-per-user",
-            "100", static_cast<char*>(nullptr));
-      _exit(127);
-    }
-    close(fds[1]);
-    out_ = fds[0];
-    fcntl(out_, F_SETFL, O_NONBLOCK);
-    const std::regex serving("serving http://127\\.0\\.0\\.1:([0-9]+)");
-    std::string line;
-    while (read_line(line, 30.0)) {
-      lines.push_back(line);
-      std::smatch m;
-      if (std::regex_search(line, m, serving)) {
-        port = static_cast<unsigned short>(std::stoi(m[1]));
-        break;
-      }
-    }
-  }
-  LabProcess(const LabProcess&) = delete;
-  LabProcess& operator=(const LabProcess&) = delete;
-  ~LabProcess() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    close(out_);
-  }
-  int terminate() {
-    kill(pid_, SIGTERM);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-    return status;
-  }
-  unsigned short port = 0;
-  std::vector<std::string> lines;
-
- private:
-  bool read_line(std::string& line, double timeout_s) {
-    line.clear();
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<long>(timeout_s * 1000));
-    for (;;) {
-      if (auto nl = buffer_.find('\n'); nl != std::string::npos) {
-        line = buffer_.substr(0, nl);
-        buffer_.erase(0, nl + 1);
-        return true;
-      }
-      const auto left =
-          std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now()).count();
-      if (left <= 0) return false;
-      pollfd p{out_, POLLIN, 0};
-      if (poll(&p, 1, static_cast<int>(left)) <= 0) return false;
-      char buf[4096];
-      const auto n = read(out_, buf, sizeof buf);
-      if (n <= 0) return false;
-      buffer_.append(buf, static_cast<size_t>(n));
-    }
-  }
-  pid_t pid_ = -1;
-  int out_ = -1;
-  std::string buffer_;
-};
-
-json document(double duration_s) {
-  std::ifstream in(std::string(MAGLEV_SOURCE_DIR) + "/examples/quanser_cori_steps.json");
-  json doc = json::parse(in);
-  doc["duration_s"] = duration_s;
-  return doc;
-}
 
 // Runs a shell command; returns its standard output and error, sets *status to its exit status.
 std::string run(const std::string& cmd, int* status) {
@@ -129,7 +44,7 @@ TEST(Backup, OnlineBackupWhileSessionsWriteRestoresEveryCompletedRun) {
   std::filesystem::create_directories(dir + "/backups");
   std::filesystem::create_directories(dir + "/web");
 
-  LabProcess live(db, dir + "/web");
+  ServerProcess live(db, dir + "/web");
   ASSERT_NE(live.port, 0) << "the server did not start";
   std::map<std::string, std::string> passwords;
   const std::regex demo("demo (instructor|student): user '([a-z]+)', password '([A-Za-z0-9]+)'");
@@ -141,7 +56,7 @@ TEST(Backup, OnlineBackupWhileSessionsWriteRestoresEveryCompletedRun) {
   HttpClient c(live.port);
   ASSERT_EQ(c.login("student", passwords["student"]).status, 200);
   auto start_session = [&](double duration_s) {
-    auto r = c.post("/api/sessions", json{{"experiment", document(duration_s)}, {"start", true}});
+    auto r = c.post("/api/sessions", json{{"experiment", example_document("quanser_cori_steps.json", duration_s)}, {"start", true}});
     EXPECT_EQ(r.status, 201) << r.body;
     return r.js().value("run_id", -1L);
   };
@@ -219,7 +134,7 @@ TEST(Backup, OnlineBackupWhileSessionsWriteRestoresEveryCompletedRun) {
   std::filesystem::copy_file(copy, restored);
   ASSERT_FALSE(std::filesystem::exists(copy + "-wal"));
   {
-    LabProcess second(restored, dir + "/web");
+    ServerProcess second(restored, dir + "/web");
     ASSERT_NE(second.port, 0) << "no server started on the restored copy";
     bool marked = false;
     for (const auto& l : second.lines) {

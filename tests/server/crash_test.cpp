@@ -3,107 +3,12 @@
 // interrupted runs are marked aborted with at most the last second of samples missing.
 // Also: the first start creates the demo accounts and prints their passwords once.
 #include "lab_client.h"
+#include "server_process.h"
 
 #include <gtest/gtest.h>
 
-#include <csignal>
-#include <fcntl.h>
-#include <fstream>
-#include <poll.h>
-#include <regex>
-#include <sys/wait.h>
-
 using namespace lab_test;
 
-namespace {
-
-// The server as a child process; its stdout is read line by line.
-class ServerProcess {
- public:
-  ServerProcess(const std::string& db, const std::string& dir) {
-    int fds[2];
-    if (pipe(fds) != 0) throw std::runtime_error("pipe");
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(fds[1], 1);
-      close(fds[0]);
-      close(fds[1]);
-      const std::string mig = migrations_dir();
-      const std::string web = dir + "/web";
-      execl(MAGLEV_LAB_BIN, MAGLEV_LAB_BIN, "serve", "--port", "0", "--database", db.c_str(), "--migrations",
-            mig.c_str(), "--web-root", web.c_str(), "--password-cost", "minimal", "--max-sessions-per-user", "100",
-            static_cast<char*>(nullptr));
-      _exit(127);
-    }
-    close(fds[1]);
-    out_ = fds[0];
-    fcntl(out_, F_SETFL, O_NONBLOCK);
-    const std::regex serving("serving http://127\\.0\\.0\\.1:([0-9]+)");
-    std::string line;
-    while (read_line(line, 20.0)) {
-      lines.push_back(line);
-      std::smatch m;
-      if (std::regex_search(line, m, serving)) {
-        port = static_cast<unsigned short>(std::stoi(m[1]));
-        break;
-      }
-    }
-  }
-  ~ServerProcess() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-    close(out_);
-  }
-  void kill_hard() {
-    kill(pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-  }
-  int terminate() {
-    kill(pid_, SIGTERM);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-    return status;
-  }
-  bool read_line(std::string& line, double timeout_s) {
-    line.clear();
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<long>(timeout_s * 1000));
-    for (;;) {
-      if (auto nl = buffer_.find('\n'); nl != std::string::npos) {
-        line = buffer_.substr(0, nl);
-        buffer_.erase(0, nl + 1);
-        return true;
-      }
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(end - std::chrono::steady_clock::now()).count();
-      if (left <= 0) return false;
-      pollfd p{out_, POLLIN, 0};
-      if (poll(&p, 1, static_cast<int>(left)) <= 0) return false;
-      char buf[4096];
-      const auto n = read(out_, buf, sizeof buf);
-      if (n <= 0) return false;
-      buffer_.append(buf, static_cast<size_t>(n));
-    }
-  }
-  unsigned short port = 0;
-  std::vector<std::string> lines;
-
- private:
-  pid_t pid_ = -1;
-  int out_ = -1;
-  std::string buffer_;
-};
-
-json document(double duration_s) {
-  std::ifstream in(std::string(MAGLEV_SOURCE_DIR) + "/examples/quanser_cori_steps.json");
-  json doc = json::parse(in);
-  doc["duration_s"] = duration_s;
-  return doc;
-}
-
-}  // namespace
 
 TEST(Crash, SigkillWhileTwentySessionsRunLosesAtMostTheLastSecond) {
   char tmpl[] = "/tmp/maglev-crash-test-XXXXXX";
@@ -114,7 +19,7 @@ TEST(Crash, SigkillWhileTwentySessionsRunLosesAtMostTheLastSecond) {
   std::vector<long> completed_runs, interrupted_runs;
   std::map<long, long> samples_seen;   // run id → samples_done read just before the kill
   {
-    ServerProcess first(db, dir);
+    ServerProcess first(db, dir + "/web");
     ASSERT_NE(first.port, 0) << "the server did not start";
     const std::regex demo("demo (instructor|student): user '([a-z]+)', password '([A-Za-z0-9]+)'");
     for (const auto& l : first.lines) {
@@ -128,7 +33,7 @@ TEST(Crash, SigkillWhileTwentySessionsRunLosesAtMostTheLastSecond) {
     // five short runs that complete before the crash
     std::vector<std::string> short_ids;
     for (int i = 0; i < 5; ++i) {
-      auto r = c.post("/api/sessions", json{{"experiment", document(0.5)}, {"start", true}});
+      auto r = c.post("/api/sessions", json{{"experiment", example_document("quanser_cori_steps.json", 0.5)}, {"start", true}});
       ASSERT_EQ(r.status, 201) << r.body;
       short_ids.push_back(r.js()["id"]);
       completed_runs.push_back(r.js()["run_id"]);
@@ -136,7 +41,7 @@ TEST(Crash, SigkillWhileTwentySessionsRunLosesAtMostTheLastSecond) {
     // twenty long ones that the crash interrupts
     std::vector<std::string> long_ids;
     for (int i = 0; i < 20; ++i) {
-      auto r = c.post("/api/sessions", json{{"experiment", document(60.0)}, {"start", true}});
+      auto r = c.post("/api/sessions", json{{"experiment", example_document("quanser_cori_steps.json", 60.0)}, {"start", true}});
       ASSERT_EQ(r.status, 201) << r.body;
       long_ids.push_back(r.js()["id"]);
       interrupted_runs.push_back(r.js()["run_id"]);
@@ -154,7 +59,7 @@ TEST(Crash, SigkillWhileTwentySessionsRunLosesAtMostTheLastSecond) {
     first.kill_hard();
   }
 
-  ServerProcess second(db, dir);
+  ServerProcess second(db, dir + "/web");
   ASSERT_NE(second.port, 0) << "the server did not restart";
   bool reported = false, reprinted = false;
   for (const auto& l : second.lines) {
