@@ -1,6 +1,7 @@
 // Parsing and validation of assignment specs (docs/grading.md). The experiment parts (plant,
 // reference, timing) are checked by the experiment parser itself, on the documents the grader
-// will run with a placeholder controller, and its problems are reported under the spec's paths.
+// will run (with an open-loop validation controller), and its problems are reported under the
+// spec's paths.
 #include "maglev/grading/assignment.h"
 
 #include "json_reader.h"   // control/config/src: the experiment parser's strict reader
@@ -31,8 +32,10 @@ std::string summary(GradingError::Kind kind, const std::vector<ConfigIssue>& iss
   return s;
 }
 
-// A controller that builds on every preset, to check the experiment parts of the spec alone.
-const json& placeholder_controller() {
+// The controller the spec's experiment parts are validated with (open loop, zero command: it
+// builds on every preset), so that plant, reference and timing are checked by the experiment
+// parser itself before any submission exists. Never graded.
+const json& validation_controller() {
   static const json c = {{"type", "open-loop"},
                          {"parameters", {{"profile", {{"type", "constant"}, {"value", 0.0}}}}}};
   return c;
@@ -54,14 +57,11 @@ const std::vector<std::string>& piecewise_constant_references() {
 GradingError::GradingError(Kind kind, std::vector<ConfigIssue> issues)
     : std::runtime_error(summary(kind, issues)), kind_(kind), issues_(std::move(issues)) {}
 
+// The same shape as a refused experiment document's answer, with this error's summary.
 json GradingError::to_json() const {
-  json list = json::array();
-  for (const auto& i : issues_) {
-    json v = nullptr;
-    if (!i.value.empty()) v = json::parse(i.value, nullptr, false);
-    list.push_back({{"path", i.path}, {"value", v}, {"message", i.message}});
-  }
-  return {{"error", what()}, {"issues", list}};
+  json j = config::ConfigError(issues_).to_json();
+  j["error"] = what();
+  return j;
 }
 
 std::string to_string(Comparison c) {
@@ -173,7 +173,7 @@ Assignment parse_assignment(const json& spec) {
     plant["preset"] = a.preset;
     nominal_doc["plant"] = plant;
     json doc = nominal_doc;
-    doc["controller"] = placeholder_controller();
+    doc["controller"] = validation_controller();
     try {
       const auto ex = config::parse_experiment(doc, sim::parse_options());
       json expanded = ex.document;
@@ -243,7 +243,7 @@ Assignment parse_assignment(const json& spec) {
         json doc = nominal_doc;
         doc["plant"] = plant;
         json check = doc;
-        check["controller"] = placeholder_controller();
+        check["controller"] = validation_controller();
         json hout = {{"name", hp.name}, {"seed", hp.seed}, {"parameters", hp.parameters}, {"variations", hp.variations}};
         try {
           const auto ex = config::parse_experiment(check, sim::parse_options());
