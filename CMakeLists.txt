@@ -37,6 +37,7 @@ set(MAGLEV_VERSION "${PROJECT_VERSION}")
 add_subdirectory(control)
 add_subdirectory(control/config)
 add_subdirectory(sim)
+add_subdirectory(hardware)
 add_subdirectory(grading)
 add_subdirectory(server)
 

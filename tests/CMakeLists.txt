@@ -11,6 +11,13 @@ gtest_discover_tests(config_tests DISCOVERY_TIMEOUT 60)
 
 add_subdirectory(grading)
 
+# The physical rig (hardware/): protocol codec, transport, driver, emulator.
+foreach(part protocol rig)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/hardware/${part}/CMakeLists.txt)
+    add_subdirectory(hardware/${part})
+  endif()
+endforeach()
+
 # The command line, run as a user runs it.
 add_subdirectory(cli)
 

@@ -59,6 +59,10 @@ class App {
  private:
   struct Call;
   Response dispatch(Call& call);
+  // Courses, assignments, submissions and grades (course_api.cpp); the physical rigs and their
+  // queue (rig_api.cpp). Each answers the routes it owns and returns nothing for the others.
+  std::optional<Response> dispatch_courses(Call& call);
+  std::optional<Response> dispatch_rigs(Call& call);
   std::optional<User> authenticate(const Request& request);
 
   Store& store_;

@@ -1,0 +1,237 @@
+// Helpers the API's source files share (api.cpp, course_api.cpp, rig_api.cpp): errors, JSON
+// bodies, and the per-request Call. Internal to the server library.
+#pragma once
+
+#include "maglev/server/api.h"
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#ifndef MAGLEV_VERSION
+#define MAGLEV_VERSION "0.0.0"
+#endif
+
+namespace maglev::server {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+namespace api_detail {
+
+inline constexpr const char* kCookie = "maglev_session";
+
+inline std::int64_t unix_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// An error a request caused: status, message, and optional issues ({path, value, message}).
+struct HttpError {
+  http::status status;
+  std::string message;
+  json issues = nullptr;
+};
+
+inline Response make_response(const Request& req, http::status status, std::string body, const char* type) {
+  Response res{status, req.version()};
+  res.set(http::field::server, "maglev-lab/" MAGLEV_VERSION);
+  res.set(http::field::content_type, type);
+  res.set(http::field::cache_control, "no-store");
+  res.set("X-Content-Type-Options", "nosniff");
+  res.keep_alive(req.keep_alive());
+  res.body() = std::move(body);
+  res.prepare_payload();
+  return res;
+}
+
+inline Response json_response(const Request& req, http::status status, const json& body) {
+  return make_response(req, status, body.dump(), "application/json");
+}
+
+inline Response error_response(const Request& req, const HttpError& e) {
+  json body = {{"error", e.message}, {"status", static_cast<int>(e.status)}};
+  if (!e.issues.is_null()) body["issues"] = e.issues;
+  return json_response(req, e.status, body);
+}
+
+inline std::vector<std::string> split_path(std::string_view path) {
+  std::vector<std::string> out;
+  size_t i = 0;
+  while (i < path.size()) {
+    while (i < path.size() && path[i] == '/') ++i;
+    if (i >= path.size()) break;
+    size_t j = path.find('/', i);
+    if (j == std::string_view::npos) j = path.size();
+    out.emplace_back(path.substr(i, j - i));
+    i = j;
+  }
+  return out;
+}
+
+inline bool match(const std::string& pattern, const std::vector<std::string>& segs, std::map<std::string, std::string>& params) {
+  const auto ps = split_path(pattern);
+  if (ps.size() != segs.size()) return false;
+  std::map<std::string, std::string> p;
+  for (size_t i = 0; i < ps.size(); ++i) {
+    if (ps[i].size() > 2 && ps[i].front() == '{' && ps[i].back() == '}') p[ps[i].substr(1, ps[i].size() - 2)] = segs[i];
+    else if (ps[i] != segs[i]) return false;
+  }
+  params = std::move(p);
+  return true;
+}
+
+inline std::string_view cookie_value(std::string_view header, std::string_view name) {
+  size_t i = 0;
+  while (i < header.size()) {
+    while (i < header.size() && (header[i] == ' ' || header[i] == ';')) ++i;
+    size_t j = header.find(';', i);
+    if (j == std::string_view::npos) j = header.size();
+    auto part = header.substr(i, j - i);
+    auto eq = part.find('=');
+    if (eq != std::string_view::npos && part.substr(0, eq) == name) return part.substr(eq + 1);
+    i = j;
+  }
+  return {};
+}
+
+inline json parse_body(const Request& req) {
+  if (req.body().empty()) throw HttpError{http::status::bad_request, "request body: a JSON object is required"};
+  try {
+    return json::parse(req.body());
+  } catch (const json::parse_error& e) {
+    throw HttpError{http::status::bad_request, std::string("request body is not valid JSON: ") + e.what()};
+  }
+}
+
+// A JSON object with only the listed keys; each key's type checked by the caller.
+inline const json& object_with(const json& j, std::initializer_list<const char*> allowed, const std::string& what) {
+  if (!j.is_object()) throw HttpError{http::status::bad_request, what + ": must be a JSON object"};
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    bool ok = false;
+    for (const char* a : allowed) ok = ok || it.key() == a;
+    if (!ok) {
+      std::string list;
+      for (const char* a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
+      throw HttpError{http::status::bad_request, what + "." + it.key() + ": unknown field (accepted: " + list + ")"};
+    }
+  }
+  return j;
+}
+
+inline std::string string_field(const json& j, const char* key, const std::string& what, bool required = true) {
+  if (!j.contains(key)) {
+    if (required) throw HttpError{http::status::bad_request, what + "." + key + ": is required"};
+    return "";
+  }
+  if (!j[key].is_string()) throw HttpError{http::status::bad_request, what + "." + key + ": must be a string"};
+  return j[key].get<std::string>();
+}
+
+inline std::int64_t parse_id(const std::string& text, const char* what) {
+  std::int64_t v = 0;
+  if (text.empty() || text.size() > 18) throw HttpError{http::status::not_found, std::string(what) + " not found"};
+  for (char c : text) {
+    if (c < '0' || c > '9') throw HttpError{http::status::not_found, std::string(what) + " not found"};
+    v = v * 10 + (c - '0');
+  }
+  return v;
+}
+
+inline json user_json(const User& u) {
+  return {{"id", u.id}, {"username", u.username}, {"role", to_string(u.role)}, {"created_at_ms", u.created_at_ms}};
+}
+
+inline json run_summary_json(const RunSummary& r) {
+  return {{"id", r.id},
+          {"owner_id", r.owner_id},
+          {"owner", r.owner},
+          {"preset", r.preset},
+          {"controller_type", r.controller_type},
+          {"rig", r.rig},
+          {"outcome", r.outcome},
+          {"reason", r.reason},
+          {"sample_time_s", r.sample_time_s},
+          {"samples_planned", r.samples_planned},
+          {"samples_done", r.samples_done},
+          {"late_ticks", r.late_ticks},
+          {"started_at_ms", r.started_at_ms},
+          {"ended_at_ms", r.ended_at_ms ? json(*r.ended_at_ms) : json(nullptr)},
+          {"software_version", r.software_version},
+          {"metrics", r.metrics}};
+}
+
+inline std::map<std::string, std::string> parse_query(std::string_view q) {
+  std::map<std::string, std::string> out;
+  size_t i = 0;
+  while (i < q.size()) {
+    size_t j = q.find('&', i);
+    if (j == std::string_view::npos) j = q.size();
+    auto part = q.substr(i, j - i);
+    auto eq = part.find('=');
+    auto k = url_decode(part.substr(0, eq), true);
+    auto v = url_decode(eq == std::string_view::npos ? std::string_view{} : part.substr(eq + 1), true);
+    if (!k || !v) throw HttpError{http::status::bad_request, "query string: malformed percent escape"};
+    if (!k->empty()) out[*k] = *v;
+    i = j + 1;
+  }
+  return out;
+}
+
+inline const char* mime_type(const fs::path& p) {
+  const auto e = p.extension().string();
+  if (e == ".html") return "text/html; charset=utf-8";
+  if (e == ".js" || e == ".mjs") return "text/javascript; charset=utf-8";
+  if (e == ".css") return "text/css; charset=utf-8";
+  if (e == ".json") return "application/json";
+  if (e == ".svg") return "image/svg+xml";
+  if (e == ".png") return "image/png";
+  if (e == ".ico") return "image/x-icon";
+  if (e == ".woff2") return "font/woff2";
+  return "application/octet-stream";
+}
+
+inline bool can_read_all(const User& u) { return u.role == Role::instructor || u.role == Role::admin; }
+
+// Rebuilds the stored trace of a run as one row-major buffer.
+inline std::vector<unsigned char> stored_rows(Store& store, std::int64_t run_id, std::int64_t* rows) {
+  std::vector<unsigned char> all;
+  *rows = 0;
+  for (auto& c : store.trace_chunks(run_id)) {
+    all.insert(all.end(), c.data.begin(), c.data.end());
+    *rows += c.sample_count;
+  }
+  return all;
+}
+
+}  // namespace api_detail
+
+using namespace api_detail;
+
+struct App::Call {
+  const Request& req;
+  const RequestContext& ctx;
+  std::map<std::string, std::string> params;   // path parameters
+  std::map<std::string, std::string> query;
+  std::optional<User> user;
+  const Route* route = nullptr;
+
+  const User& need_user() const {
+    if (!user) throw HttpError{http::status::unauthorized, "sign in first: no valid session cookie or Bearer token"};
+    return *user;
+  }
+  const User& need_role(Role minimum) const {
+    const User& u = need_user();
+    const bool ok = minimum == Role::student || (minimum == Role::instructor && u.role != Role::student) ||
+                    (minimum == Role::admin && u.role == Role::admin);
+    if (!ok) throw HttpError{http::status::forbidden, std::string("this needs the ") + to_string(minimum) + " role"};
+    return u;
+  }
+};
+
+}  // namespace maglev::server

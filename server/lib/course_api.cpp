@@ -1,0 +1,11 @@
+// The course routes of the lab's API (see App::routes() in api.cpp for the list).
+#include "api_util.h"
+
+namespace maglev::server {
+
+std::optional<Response> App::dispatch_courses(Call& call) {
+  (void)call;
+  return std::nullopt;
+}
+
+}  // namespace maglev::server
