@@ -1,5 +1,6 @@
 cmake_minimum_required(VERSION 3.25)
-project(maglev-lab VERSION 0.1.0 LANGUAGES CXX)
+# C: the rig protocol's codec (hardware/protocol) is C99, shared with the AVR firmware.
+project(maglev-lab VERSION 0.1.0 LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -116,10 +116,11 @@ size_t rig_encode(const rig_message* message, uint8_t* out, size_t cap);
 typedef struct {
   uint32_t frames_ok;
   uint32_t crc_errors;            /* the CRC did not match */
-  uint32_t framing_errors;        /* bad COBS, too long, too short, wrong length for the type */
+  uint32_t framing_errors;        /* bad COBS, too long, too short, wrong length for the type,
+                                     non-zero padding after a string's NUL */
   uint32_t version_errors;        /* a version other than RIG_PROTOCOL_VERSION */
   uint32_t unknown_types;
-  uint32_t bytes_discarded;       /* bytes of frames that were dropped */
+  uint32_t bytes_discarded;       /* bytes of frames that were dropped, their 0x00 included */
 } rig_decoder_stats;
 
 typedef struct {
@@ -136,11 +137,13 @@ typedef enum {
 } rig_decode_result;
 
 void rig_decoder_init(rig_decoder* decoder);
-/* Feeds one byte. A complete, valid frame fills *out and returns RIG_DECODE_MESSAGE. */
+/* Feeds one byte. A complete, valid frame fills *out and returns RIG_DECODE_MESSAGE; a dropped
+ * frame leaves *out untouched. An empty frame (0x00 right after 0x00) is ignored: MORE. */
 rig_decode_result rig_decoder_feed(rig_decoder* decoder, uint8_t byte, rig_message* out);
 
-/* Decodes one payload (after COBS decoding: version, type, body, CRC). Returns 1 on success,
- * 0 on any error (and counts it into stats when stats is not NULL). */
+/* Decodes one payload (after COBS decoding: version, type, body, CRC). Returns 1 on success
+ * (counted in frames_ok), 0 on any error (counted in its counter) when stats is not NULL.
+ * Checks in this order: length >= 4, CRC, version, type, body length, string padding. */
 int rig_decode_payload(const uint8_t* payload, size_t len, rig_message* out, rig_decoder_stats* stats);
 
 uint16_t rig_crc16(const uint8_t* data, size_t len);

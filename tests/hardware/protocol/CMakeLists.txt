@@ -1,0 +1,35 @@
+# The rig wire codec (hardware/protocol) and the firmware's host-testable state machine
+# (maglev_rig_logic_host: hardware/firmware/rig_logic.c, the same file the AVR build compiles,
+# defined in hardware/protocol/CMakeLists.txt where C is enabled), in one executable.
+# Test names start with "rig_protocol.".
+add_executable(rig_protocol_tests rig_protocol_test.cpp firmware_logic_test.cpp)
+target_compile_definitions(rig_protocol_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(rig_protocol_tests PRIVATE maglev_rig_logic_host maglev_rig_protocol GTest::gtest_main
+                      maglev_warnings)
+gtest_discover_tests(rig_protocol_tests TEST_PREFIX "rig_protocol." DISCOVERY_TIMEOUT 60)
+
+# The decoder fuzzer (built by hardware/fuzz with clang when available, release tree only):
+# 20 s from the committed seed corpus. New inputs go to the build tree's work corpus (the first
+# directory), never into the source tree; a crash or an abort fails the test (libFuzzer exits
+# non-zero) and leaves the input in hardware/fuzz/artifacts/ of the build tree.
+if(TARGET rig_decoder_fuzz)
+  get_target_property(fuzz_bin rig_decoder_fuzz MAGLEV_FUZZ_BINARY)
+  set(fuzz_build ${PROJECT_BINARY_DIR}/hardware/fuzz)
+  add_test(NAME rig_decoder_fuzz
+           COMMAND ${fuzz_bin} -max_total_time=20 -seed=1 -print_final_stats=1
+                   -artifact_prefix=${fuzz_build}/artifacts/
+                   ${fuzz_build}/work-corpus ${PROJECT_SOURCE_DIR}/hardware/fuzz/corpus)
+  set_tests_properties(rig_decoder_fuzz PROPERTIES TIMEOUT 180)
+endif()
+
+# The AVR firmware (hardware/firmware) built with avr-gcc into this build tree, and its flash and
+# RAM use checked against the ATmega2560's 256 KiB and 8 KiB (release tree only).
+find_program(MAGLEV_AVR_GCC avr-gcc)
+find_program(MAGLEV_AVR_SIZE avr-size)
+find_program(MAGLEV_MAKE NAMES make gmake)
+if(MAGLEV_AVR_GCC AND MAGLEV_AVR_SIZE AND MAGLEV_MAKE AND NOT MAGLEV_SANITIZE)
+  add_test(NAME firmware_build
+           COMMAND ${MAGLEV_MAKE} -C ${PROJECT_SOURCE_DIR}/hardware/firmware size-check
+                   BUILD=${PROJECT_BINARY_DIR}/firmware)
+  set_tests_properties(firmware_build PROPERTIES TIMEOUT 300)
+endif()
