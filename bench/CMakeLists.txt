@@ -20,3 +20,11 @@ target_link_libraries(store_benchmark PRIVATE maglev_server benchmark::benchmark
 # Grading: 100 submissions × 5 plants × a 10 s experiment, in parallel (issue 7).
 add_executable(grading_benchmark grading_benchmark.cpp)
 target_link_libraries(grading_benchmark PRIVATE maglev_grading benchmark::benchmark maglev_warnings)
+
+# The rig path: sample-in → command-out latency of RigPlant over maglev-rig-emulator's pty at
+# 1 kHz, p50/p99/max over a 60 s PD run (a plain main; hardware/rig, hardware/emulator).
+if(TARGET maglev_rig AND TARGET maglev_rig_emulator_lib)
+  add_executable(rig_latency_benchmark rig_latency_benchmark.cpp)
+  target_compile_definitions(rig_latency_benchmark PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_link_libraries(rig_latency_benchmark PRIVATE maglev_rig maglev_rig_emulator_lib maglev_warnings)
+endif()
