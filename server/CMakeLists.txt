@@ -11,7 +11,7 @@ add_library(maglev_server STATIC ${MAGLEV_SERVER_SOURCES})
 target_include_directories(maglev_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 target_compile_definitions(maglev_server PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}")
-target_link_libraries(maglev_server PUBLIC maglev_sim maglev_control_config nlohmann_json::nlohmann_json
+target_link_libraries(maglev_server PUBLIC maglev_sim maglev_rig maglev_control_config maglev_grading nlohmann_json::nlohmann_json
                       Boost::system Threads::Threads SQLite::SQLite3 PkgConfig::SODIUM
                       PRIVATE maglev_warnings)
 

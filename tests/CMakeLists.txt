@@ -36,6 +36,21 @@ target_link_libraries(server_tests PRIVATE maglev_server GTest::gtest_main magle
 add_dependencies(server_tests maglev-lab)
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")
 
+# Sessions on a physical rig over maglev-rig-emulator's pseudo-terminals. Serial: a server whose
+# rig's pty went away (a test kills the emulator) retries its path every second, and the kernel
+# hands the lowest free pty number to the next emulator that opens one, so two of these tests at
+# once could talk to each other's rigs.
+file(GLOB RIG_SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/rig/*.cpp)
+add_executable(rig_server_tests ${RIG_SERVER_TEST_SOURCES})
+target_include_directories(rig_server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/server)
+target_compile_definitions(rig_server_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           MAGLEV_LAB_BIN="$<TARGET_FILE:maglev-lab>"
+                           MAGLEV_RIG_EMULATOR_BIN="$<TARGET_FILE:maglev-rig-emulator>")
+target_link_libraries(rig_server_tests PRIVATE maglev_server maglev_rig_emulator_lib GTest::gtest_main maglev_warnings)
+add_dependencies(rig_server_tests maglev-lab maglev-rig-emulator)
+gtest_discover_tests(rig_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE
+                     ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")
+
 # Browser tests (tests/web): Debian's chromium driven by playwright-core against the real server
 # on a loopback port. In the release tree only (the sanitizer tree would run the same page
 # against a slower server); ./lab test builds web/dist and installs chromium first.
@@ -45,4 +60,13 @@ if(NODE_EXECUTABLE AND NOT MAGLEV_SANITIZE)
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(web_browser_tests PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE ENVIRONMENT
     "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
+  # the course pages (issue 7): an instructor and a student, assignment to grade to CSV
+  add_test(NAME web_course_tests COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/web/courses.test.mjs
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(web_course_tests PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE ENVIRONMENT
+    "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
+  add_test(NAME web_rig_tests COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/web/rig.test.mjs
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(web_rig_tests PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE ENVIRONMENT
+    "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_RIG_EMULATOR_BIN=$<TARGET_FILE:maglev-rig-emulator>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
 endif()

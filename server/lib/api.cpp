@@ -7,6 +7,7 @@
 #include "maglev/config/experiment.h"
 #include "maglev/control/lqr_integral_observer.h"
 #include "maglev/control/state_feedback.h"
+#include "maglev/server/rig_manager.h"
 
 #include <chrono>
 #include <cmath>
@@ -82,6 +83,36 @@ const std::vector<Route>& App::routes() {
       {v::get, "/api/runs/{id}/trace.csv", "a run's full-rate trace as CSV"},
       {v::get, "/api/runs/{id}/trace.json", "a run's full-rate trace as JSON columns"},
       {v::post, "/api/runs/{id}/replay", "re-run the stored document in batch and compare bit for bit"},
+      // physical rigs and their queues (rig_api.cpp)
+      {v::get, "/api/rigs", "the physical rigs: state, queue, your position and wait"},
+      {v::get, "/api/rigs/{id}", "one physical rig"},
+      {v::post, "/api/rigs/{id}/queue", "join the rig's queue (granted at once when it is free)"},
+      {v::delete_, "/api/rigs/{id}/queue", "leave the rig's queue, or give up its slot"},
+      {v::post, "/api/rigs/{id}/end-slot", "end the holder's slot (instructor)"},
+      {v::post, "/api/rigs/{id}/service", "take the rig out of service or back into it (instructor)"},
+      // courses, assignments, grading (course_api.cpp)
+      {v::post, "/api/courses", "create a course (instructor)"},
+      {v::get, "/api/courses", "courses: an instructor's own (admin: all), a student's enrolled"},
+      {v::post, "/api/courses/join", "join a course with its join code (student)"},
+      {v::get, "/api/courses/{id}", "a course (with its students for its instructor)"},
+      {v::patch, "/api/courses/{id}", "rename a course (its instructor)"},
+      {v::post, "/api/courses/{id}/join-code", "rotate a course's join code (its instructor)"},
+      {v::post, "/api/courses/{id}/students", "enrol students by user name (its instructor)"},
+      {v::delete_, "/api/courses/{id}/students/{user_id}", "remove a student from a course (its instructor)"},
+      {v::get, "/api/courses/{id}/students/{user_id}/runs", "every run of a student of the course (its instructor)"},
+      {v::get, "/api/courses/{id}/students/{user_id}/submissions", "a student's submissions in the course (its instructor)"},
+      {v::post, "/api/courses/{id}/assignments", "create an assignment (its instructor)"},
+      {v::get, "/api/courses/{id}/assignments", "a course's assignments"},
+      {v::get, "/api/assignments/{id}", "an assignment (students: without the hidden plants)"},
+      {v::put, "/api/assignments/{id}", "change an assignment; a new spec bumps rubric_version (its instructor)"},
+      {v::delete_, "/api/assignments/{id}", "delete an assignment with its submissions (its instructor)"},
+      {v::post, "/api/assignments/{id}/submissions", "submit a controller for grading (enrolled student)"},
+      {v::get, "/api/assignments/{id}/submissions", "submissions: all (instructor), own (student)"},
+      {v::post, "/api/assignments/{id}/regrade", "regrade every submission on the current spec (its instructor)"},
+      {v::get, "/api/assignments/{id}/grades.csv", "gradebook export for Moodle or Canvas (its instructor)"},
+      {v::get, "/api/submissions/{id}", "a submission with its grade"},
+      {v::post, "/api/submissions/{id}/override", "override a grade with a comment (its instructor)"},
+      {v::get, "/api/jobs/{id}", "a grading job's status and progress"},
   };
   return r;
 }
@@ -418,15 +449,23 @@ Response App::dispatch(Call& call) {
     json body = parse_body(req);
     bool start = false;
     json document = body;
+    std::string rig;
     if (body.is_object() && body.contains("experiment")) {
-      object_with(body, {"experiment", "start"}, "body");
+      object_with(body, {"experiment", "start", "rig"}, "body");
       document = body["experiment"];
       if (body.contains("start")) {
         if (!body["start"].is_boolean()) throw HttpError{http::status::bad_request, "body.start: must be true or false"};
         start = body["start"].get<bool>();
       }
+      if (body.contains("rig")) rig = string_field(body, "rig", "body");
     }
-    auto s = sessions_.create(u, document, start);
+    std::shared_ptr<LabSession> s;
+    if (rig.empty() || rig.rfind("sim:", 0) == 0) {
+      s = sessions_.create(u, document, start);
+    } else {
+      if (!rigs_) throw HttpError{http::status::not_found, "body.rig = '" + rig + "': this server has no physical rig"};
+      s = rigs_->create_session(u, rig, document, start);
+    }
     auto res = json_response(req, http::status::created, s->status());
     res.set(http::field::location, "/api/sessions/" + s->id());
     return res;

@@ -9,10 +9,20 @@ using nlohmann::json;
 
 LiveRun::LiveRun(const json& document, const config::ParseOptions& options)
     : experiment_(config::parse_experiment(document, options)) {
-  rig_ = sim::make_simulated_rig(experiment_);
-  loop_ = std::make_unique<control::Loop>(*rig_, *experiment_.controller, *experiment_.reference,
+  plant_ = sim::make_simulated_rig(experiment_);
+  loop_ = std::make_unique<control::Loop>(*plant_, *experiment_.controller, *experiment_.reference,
                                           experiment_.duration_s);
   loop_->start();
+  reference_json_ = experiment_.document.at("reference");
+  controller_json_ = experiment_.document.at("controller");
+}
+
+LiveRun::LiveRun(const json& document, const config::ParseOptions& options,
+                 const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant)
+    : experiment_(config::parse_experiment(document, options)) {
+  plant_ = make_plant(experiment_);
+  loop_ = std::make_unique<control::Loop>(*plant_, *experiment_.controller, *experiment_.reference,
+                                          experiment_.duration_s);
   reference_json_ = experiment_.document.at("reference");
   controller_json_ = experiment_.document.at("controller");
 }

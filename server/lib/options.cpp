@@ -101,6 +101,11 @@ const std::vector<Field>& fields() {
             [](ServerOptions& o, const std::string& v) { o.demo_accounts = to_bool("demo_accounts", v); },
             [](const ServerOptions& o) { return std::string(o.demo_accounts ? "true" : "false"); }},
       REAL_FIELD(token_lifetime_s, 60.0, 365 * 86400.0, "lifetime of a login or API token, s"),
+      STR_FIELD(rigs, "JSON file declaring the physical rigs (docs/rig.md); empty: no physical rig"),
+      REAL_FIELD(rig_viewer_timeout_s, 0.5, 3600.0, "a session on a physical rig with no viewer this long is stopped and the rig made safe, s"),
+      REAL_FIELD(rig_idle_s, 1.0, 86400.0, "a rig slot whose holder runs no session this long is released, s"),
+      REAL_FIELD(rig_sample_timeout_periods, 2.0, 1000.0, "sample periods without a sample from the rig before its session faults"),
+      INT_FIELD(rig_realtime_priority, 0, 99, "SCHED_FIFO priority of the rig threads (0: normal scheduling; needs CAP_SYS_NICE)"),
   };
   return table;
 }

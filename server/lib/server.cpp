@@ -1,6 +1,10 @@
 // Listener, HTTP session and WebSocket session on Boost.Beast (see server.h).
 #include "maglev/server/server.h"
 
+#include "maglev/server/rig_manager.h"
+
+#include "maglev/server/grading_jobs.h"
+
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
@@ -282,8 +286,10 @@ class Listener : public std::enable_shared_from_this<Listener> {
 struct LabServer::Impl {
   ServerOptions options;
   std::unique_ptr<Store> store;
+  std::unique_ptr<GradingJobs> grading_jobs;   // after the store: stopped before it closes
   ServerMetrics metrics;
   std::unique_ptr<SessionManager> sessions;
+  std::unique_ptr<RigManager> rigs;
   std::unique_ptr<App> app;
   net::io_context ioc;
   std::shared_ptr<Listener> listener;
@@ -301,7 +307,22 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
   if (int n = m.store->abort_running_runs("the server stopped while the run was live", now); n > 0)
     log("marked " + std::to_string(n) + " run(s) left running by an earlier stop as aborted");
   m.sessions = std::make_unique<SessionManager>(*m.store, options, m.metrics);
+  if (!options.rigs.empty()) {
+    std::vector<rig::RigConfig> rigs;
+    try {
+      rigs = rig::load_rig_config(options.rigs);
+    } catch (const rig::RigConfigError& e) {
+      throw std::runtime_error("rig file " + options.rigs + ": " + e.what());
+    }
+    log("physical rigs: " + std::to_string(rigs.size()) + " declared in " + options.rigs);
+    m.rigs = std::make_unique<RigManager>(std::move(rigs), *m.sessions, *m.store, options);
+  }
   m.app = std::make_unique<App>(*m.store, *m.sessions, options, m.metrics);
+  m.app->set_rigs(m.rigs.get());
+  // Grading jobs run on their own thread; jobs a stopped server left running are queued again.
+  m.grading_jobs = std::make_unique<GradingJobs>(*m.store, 0, log);
+  m.grading_jobs->start();
+  m.app->set_grading_jobs(m.grading_jobs.get());
   for (const auto& line : m.app->create_demo_accounts()) log(line);
   const auto address = net::ip::make_address(options.address);
   m.listener = std::make_shared<Listener>(m.ioc, tcp::endpoint{address, static_cast<unsigned short>(options.port)}, *m.app);
@@ -310,6 +331,7 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
 
 LabServer::~LabServer() {
   stop();
+  if (impl_->rigs) impl_->rigs->shutdown();
   impl_->sessions->shutdown();
 }
 

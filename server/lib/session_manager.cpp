@@ -59,6 +59,16 @@ const char* to_string(SessionState state) {
   return "unknown";
 }
 
+SessionState LabSession::state() {
+  std::lock_guard lock(mutex_);
+  return state_;
+}
+
+std::string LabSession::end_reason() {
+  std::lock_guard lock(mutex_);
+  return ended() ? reason_ : std::string();
+}
+
 json LabSession::status() {
   std::lock_guard lock(mutex_);
   const auto& loop = run_->loop();
@@ -71,6 +81,7 @@ json LabSession::status() {
             {"state", to_string(state_)},
             {"preset", doc["plant"]["preset"]},
             {"controller_type", run_->current_controller().value("type", "")},
+            {"rig", external_ ? rig_id_ : "sim:" + doc["plant"].value("preset", std::string())},
             {"sample_time_s", loop.sample_time_s()},
             {"samples_done", loop.samples_done()},
             {"samples_total", loop.samples_total()},
@@ -121,8 +132,29 @@ std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json
   config::ParseOptions popts = sim::parse_options();
   popts.max_duration_s = options_.max_session_s;
   auto run = std::make_unique<LiveRun>(document, popts);   // throws ConfigError
-
   auto s = std::shared_ptr<LabSession>(new LabSession());
+  s->run_ = std::move(run);
+  const std::string rig = "sim:" + s->run_->experiment().plant.preset;
+  return admit(owner, std::move(s), start_now, rig);
+}
+
+std::shared_ptr<LabSession> SessionManager::create_external(
+    const User& owner, const json& document, bool start_now, const std::string& rig_id,
+    const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant,
+    std::function<json()> extra_metrics) {
+  config::ParseOptions popts = sim::parse_options();
+  popts.max_duration_s = options_.max_session_s;
+  auto run = std::make_unique<LiveRun>(document, popts, make_plant);   // throws ConfigError
+  auto s = std::shared_ptr<LabSession>(new LabSession());
+  s->run_ = std::move(run);
+  s->external_ = true;
+  s->rig_id_ = rig_id;
+  s->extra_metrics_ = std::move(extra_metrics);
+  return admit(owner, std::move(s), start_now, rig_id);
+}
+
+std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared_ptr<LabSession> s, bool start_now,
+                                                  const std::string& rig) {
   {
     std::lock_guard lock(sessions_mutex_);
     std::int64_t mine = 0, live = 0;
@@ -141,7 +173,6 @@ std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json
     do s->id_ = new_session_id();
     while (sessions_.count(s->id_));
     s->owner_id_ = owner.id;
-    s->run_ = std::move(run);
     const auto& tr = s->run_->loop().trace();
     for (const auto& c : tr.column_names()) s->columns_.push_back(c);
     for (size_t c = 0; c < s->columns_.size(); ++c)
@@ -152,7 +183,7 @@ std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json
     rs.document = ex.document;
     rs.preset = ex.plant.preset;
     rs.controller_type = ex.document["controller"].value("type", "");
-    rs.rig = "sim:" + ex.plant.preset;
+    rs.rig = rig;
     rs.sample_time_s = ex.sample_time_s;
     rs.samples_planned = s->run_->loop().samples_total();
     rs.columns = s->columns_;
@@ -194,6 +225,7 @@ void SessionManager::start(LabSession& s) {
   const auto now = clock_type::now();
   s.state_ = SessionState::running;
   s.t0_ = now;
+  s.viewer_seen_ = now;
   s.next_frame_ = now;
   s.next_flush_ = now + std::chrono::seconds(1);
   s.last_action_ = now;
@@ -204,6 +236,9 @@ void SessionManager::pause(LabSession& s) {
   std::lock_guard lock(s.mutex_);
   if (s.state_ != SessionState::running)
     throw SessionError(409, std::string("session is ") + to_string(s.state_) + "; only a running session can pause");
+  if (s.external_)
+    throw SessionError(409, "a session on the physical rig " + s.rig_id_ +
+                                " cannot pause (the rig cannot hold the ball without its controller): stop it instead");
   const auto now = clock_type::now();
   advance(s, now);   // every sample due before the pause is taken
   if (s.ended()) return;
@@ -229,7 +264,7 @@ void SessionManager::stop(LabSession& s, const std::string& reason) {
   std::lock_guard lock(s.mutex_);
   if (s.ended())
     throw SessionError(409, std::string("session has already ended (") + to_string(s.state_) + ")");
-  if (s.state_ == SessionState::running) advance(s, clock_type::now());
+  if (s.state_ == SessionState::running && !s.external_) advance(s, clock_type::now());
   if (!s.ended()) finish(s, SessionState::stopped, reason);
 }
 
@@ -238,7 +273,7 @@ json SessionManager::change(LabSession& s, const json& change) {
   if (s.ended())
     throw SessionError(409, std::string("session has ended (") + to_string(s.state_) + "); nothing to change");
   const auto now = clock_type::now();
-  if (s.state_ == SessionState::running) advance(s, now);   // the change lands at the current sample
+  if (s.state_ == SessionState::running && !s.external_) advance(s, now);   // the change lands at the current sample
   if (s.ended()) throw SessionError(409, "session ended before the change");
   json recorded = s.run_->apply_change(change);   // throws ConfigError, nothing changed
   const long sample = s.run_->loop().samples_done();
@@ -284,6 +319,7 @@ void SessionManager::scheduler_loop(size_t index) {
       local = shards_[index];
     }
     for (auto& s : local) {
+      if (s->external_) continue;   // its rig's thread watches it (step_external, idle_external)
       std::lock_guard lock(s->mutex_);
       now = clock_type::now();
       if (s->state_ == SessionState::running) {
@@ -298,7 +334,7 @@ void SessionManager::scheduler_loop(size_t index) {
     auto& shard = shards_[index];
     for (size_t i = 0; i < shard.size();) {
       bool drop = false;
-      {
+      if (!shard[i]->external_ || shard[i]->finished_) {
         std::lock_guard l2(shard[i]->mutex_);
         drop = shard[i]->ended() && now - shard[i]->ended_at_ > std::chrono::seconds(60);
       }
@@ -332,20 +368,9 @@ void SessionManager::advance(LabSession& s, clock_type::time_point now) {
     s.late_ticks_ += late;
     metrics_.late_ticks += late;
   }
-  const auto& rig = s.run_->rig();
   while (loop.samples_done() < due) {
     loop.step();
-    const long k = loop.samples_done() - 1;
-    const long contacts = rig.events().contact_events;
-    if (contacts != s.contacts_seen_) {
-      s.contacts_seen_ = contacts;
-      add_event(s, {{"event", "contact"}, {"sample", k}, {"contact_events", contacts}});
-    }
-    if (s.saturated_col_ >= 0) {
-      const bool sat = loop.trace().column(static_cast<size_t>(s.saturated_col_))[static_cast<size_t>(k)] != 0.0;
-      if (sat && !s.saturated_) add_event(s, {{"event", "saturation"}, {"sample", k}});
-      s.saturated_ = sat;
-    }
+    note_events(s, loop.samples_done() - 1);
   }
   metrics_.samples += loop.samples_done() - before;
   if (loop.samples_done() >= loop.samples_total()) {
@@ -356,6 +381,20 @@ void SessionManager::advance(LabSession& s, clock_type::time_point now) {
   if (now >= s.next_flush_) {
     flush(s);
     s.next_flush_ = now + std::chrono::seconds(1);
+  }
+}
+
+// The events of sample k: a new contact with a travel limit, the start of a saturation.
+void SessionManager::note_events(LabSession& s, long k) {
+  const long contacts = s.run_->plant().events().contact_events;
+  if (contacts != s.contacts_seen_) {
+    s.contacts_seen_ = contacts;
+    add_event(s, {{"event", "contact"}, {"sample", k}, {"contact_events", contacts}});
+  }
+  if (s.saturated_col_ >= 0) {
+    const bool sat = s.run_->loop().trace().column(static_cast<size_t>(s.saturated_col_))[static_cast<size_t>(k)] != 0.0;
+    if (sat && !s.saturated_) add_event(s, {{"event", "saturation"}, {"sample", k}});
+    s.saturated_ = sat;
   }
 }
 
@@ -442,11 +481,17 @@ void SessionManager::finish(LabSession& s, SessionState state, const std::string
   s.state_ = state;
   s.reason_ = reason;
   s.ended_at_ = now;
+  s.finished_ = true;
   --metrics_.sessions_live;
   flush(s);
   const auto& loop = s.run_->loop();
   json metrics = nullptr;
   if (loop.samples_done() >= 2) metrics = config::metrics_to_json(loop.metrics(s.run_->experiment().metrics_options));
+  if (s.extra_metrics_) {
+    json extra = s.extra_metrics_();
+    if (metrics.is_null()) metrics = json::object();
+    if (extra.is_object()) metrics.update(extra);
+  }
   RunFinish f{to_string(state), reason, metrics, loop.samples_done(), s.late_ticks_, unix_ms()};
   const auto run_id = s.run_id_;
   enqueue([run_id, f](Store& st) { st.finish_run(run_id, f); });
@@ -458,6 +503,81 @@ void SessionManager::finish(LabSession& s, SessionState state, const std::string
   send_frame(s, now);
   for (auto& w : s.viewers_)
     if (auto v = w.lock()) v->finish();
+}
+
+void SessionManager::watch_external(LabSession& s, clock_type::time_point now) {
+  bool any = false;
+  for (const auto& w : s.viewers_) any = any || !w.expired();
+  if (any) {
+    s.viewer_seen_ = now;
+    return;
+  }
+  const double gone_s = std::chrono::duration<double>(now - s.viewer_seen_).count();
+  if (gone_s > options_.rig_viewer_timeout_s) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "no viewer for %g s on the physical rig %s: stopped and the rig made safe",
+                  options_.rig_viewer_timeout_s, s.rig_id_.c_str());
+    finish(s, SessionState::stopped, buf);
+  }
+}
+
+bool SessionManager::start_external(LabSession& s) {
+  std::lock_guard lock(s.mutex_);
+  if (s.ended()) return false;
+  try {
+    s.run_->loop().start();
+  } catch (const std::exception& e) {
+    finish(s, SessionState::fault, e.what());
+    return false;
+  }
+  return true;
+}
+
+bool SessionManager::step_external(LabSession& s) {
+  std::lock_guard lock(s.mutex_);
+  if (s.ended()) return false;
+  if (s.state_ != SessionState::running) return true;   // created: not started yet
+  auto& loop = s.run_->loop();
+  try {
+    loop.step();
+  } catch (const std::exception& e) {
+    finish(s, SessionState::fault, e.what());
+    return false;
+  }
+  const long k = loop.samples_done() - 1;
+  ++metrics_.samples;
+  note_events(s, k);
+  const auto now = clock_type::now();
+  if (loop.samples_done() >= loop.samples_total()) {
+    finish(s, SessionState::completed, "");
+    return false;
+  }
+  if (k % 50 == 0) {
+    watch_external(s, now);
+    if (s.ended()) return false;
+  }
+  if (now >= s.next_frame_) send_frame(s, now);
+  if (now >= s.next_flush_) {
+    flush(s);
+    s.next_flush_ = now + std::chrono::seconds(1);
+  }
+  return true;
+}
+
+bool SessionManager::idle_external(LabSession& s) {
+  std::lock_guard lock(s.mutex_);
+  if (s.ended()) return false;
+  if (s.state_ == SessionState::created &&
+      clock_type::now() - s.last_action_ > std::chrono::duration<double>(options_.idle_timeout_s)) {
+    finish(s, SessionState::stopped, "idle for more than " + std::to_string(options_.idle_timeout_s) + " s");
+    return false;
+  }
+  return true;
+}
+
+void SessionManager::fault_external(LabSession& s, const std::string& reason) {
+  std::lock_guard lock(s.mutex_);
+  if (!s.ended()) finish(s, SessionState::fault, reason);
 }
 
 void SessionManager::enqueue(std::function<void(Store&)> job) {

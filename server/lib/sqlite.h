@@ -5,12 +5,14 @@
 // sqlite3_errmsg. Not thread-safe by themselves: the store guards each Database with a mutex.
 #pragma once
 
+#include "maglev/server/course_store.h"
 #include "maglev/server/store.h"
 
 #include <sqlite3.h>
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <span>
 #include <string>
@@ -143,5 +145,10 @@ struct ListRunsSql {
   std::vector<QueryValue> parameters;
 };
 ListRunsSql list_runs_sql(const RunQuery& query);
+
+// The course part of the store (sqlite_course_store.cpp) on the store's two connections, each
+// used under its mutex (the same connection and mutex twice for ":memory:").
+std::unique_ptr<CourseStore> make_course_store(std::mutex& write_mutex, Database& writer,
+                                               std::mutex& read_mutex, Database& reader);
 
 }  // namespace maglev::server::sqlite

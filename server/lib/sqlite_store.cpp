@@ -495,7 +495,10 @@ class SqliteStore final : public Store {
       reader_->db.exec("PRAGMA query_only = ON", "making the read connection read-only");
       reader_->db.exec(cache_size_pragma, "setting the page cache size");
     }
+    courses_ = sqlite::make_course_store(writer_->mutex, writer_->db, reader_->mutex, reader_->db);
   }
+
+  CourseStore& courses() override { return *courses_; }
 
   // -- users ----------------------------------------------------------------------------------
 
@@ -946,6 +949,7 @@ class SqliteStore final : public Store {
 
   std::shared_ptr<Connection> writer_;
   std::shared_ptr<Connection> reader_;
+  std::unique_ptr<CourseStore> courses_;   // uses both connections: destroyed first
 };
 
 }  // namespace

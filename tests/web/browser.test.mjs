@@ -30,8 +30,8 @@ export function loadPlaywright() {
 
 export const STUDENT = { username: 'webtest', password: 'web-test-password-1' };
 
-/** Starts maglev-lab on a fresh database with one student; resolves {url, stop, dir}. */
-export async function startServer({ bin, migrations, webRoot }) {
+/** Starts maglev-lab on a fresh database with one student (extraArgs: more serve options); resolves {url, stop, dir}. */
+export async function startServer({ bin, migrations, webRoot, extraArgs = [] }) {
   for (const [what, p] of [['MAGLEV_LAB_BIN', bin], ['MAGLEV_MIGRATIONS', migrations], ['MAGLEV_WEB_ROOT', webRoot]])
     if (!fs.existsSync(p)) throw new Error(`${what}: ${p} does not exist`);
   if (!fs.existsSync(path.join(webRoot, 'index.html'))) throw new Error(`${webRoot}/index.html is missing (cd web && npm ci && npm run build)`);
@@ -39,7 +39,7 @@ export async function startServer({ bin, migrations, webRoot }) {
   const db = path.join(dir, 'lab.sqlite');
   execFileSync(bin, ['users', 'create', STUDENT.username, 'student', '--database', db, '--migrations', migrations, '--password-cost', 'minimal'],
     { env: { ...process.env, MAGLEV_PASSWORD: STUDENT.password }, stdio: ['ignore', 'pipe', 'pipe'] });
-  const child = spawn(bin, ['serve', '--port', '0', '--database', db, '--migrations', migrations, '--web-root', webRoot, '--password-cost', 'minimal'],
+  const child = spawn(bin, ['serve', '--port', '0', '--database', db, '--migrations', migrations, '--web-root', webRoot, '--password-cost', 'minimal', ...extraArgs],
     { stdio: ['ignore', 'pipe', 'pipe'] });
   let log = '';
   const url = await new Promise((resolve, reject) => {

@@ -7,6 +7,7 @@ import { metricsTable } from './metrics';
 import { REF_TYPES, referenceSpecs, parseSteps, type Travel } from './reference';
 import { schematic } from './schematic';
 import { resetStats, TraceView, type LabStats } from './traceview';
+import { RigPanel } from './rigs';
 
 const INITIAL_GAP: Record<string, number> = { 'cauca-lowcost': 0.008, 'ecp-730': 0.005, 'quanser-maglev': 0.009 };
 // The laws whose gains and poles POST /api/controllers/preview reports before running.
@@ -45,12 +46,14 @@ export class Bench {
   private stats: LabStats = resetStats();
   private liveFields: Field[] = [];
   private running = false;
+  private rigs!: RigPanel;
   onRunEnded?: () => void;
 
-  constructor(root: HTMLElement, presets: PresetsResponse) {
+  constructor(root: HTMLElement, presets: PresetsResponse, staff = false) {
     this.root = root;
     this.P = presets;
     this.build();
+    this.rigs = new RigPanel(this.root.querySelector('.rig-where') as HTMLElement, staff);
     this.selectPreset(presets.presets[0].preset);
   }
 
@@ -61,6 +64,7 @@ export class Bench {
       <form class="setup" novalidate aria-label="Experiment setup">
         <fieldset class="rig"><legend>1 · Rig</legend>
           <div class="preset-choice" role="radiogroup" aria-label="Simulated rig"></div>
+          <div class="rig-where" aria-label="Physical rigs"></div>
           <div class="rig-body"><div class="schematic"></div>
             <details class="plant-params"><summary>Plant parameters (true plant; change to model error)</summary><div class="plant-fields grid2"></div></details>
           </div>
@@ -153,6 +157,7 @@ export class Bench {
     this.preset = this.P.presets.find((p) => p.preset === name)!;
     (this.root.querySelector(`#preset-${name}`) as HTMLInputElement).checked = true;
     this.els.schematic.innerHTML = schematic(name);
+    this.rigs?.setPreset(name);
     this.plantFields = this.preset.parameters.map((p) => new Field({
       path: `plant.parameters.${p.name}`, label: p.name, unit: p.unit, kind: 'number', value: String(p.value), min: p.min, max: p.max,
       hint: `${p.description}; ${fmt(p.min)} … ${fmt(p.max)}`,
@@ -272,6 +277,9 @@ export class Bench {
   }
 
   /** Validates every field; returns the document or null (errors shown, first invalid field focused). */
+  /** The experiment document the form describes now (null when a field is invalid; errors shown). */
+  currentDocument(): any | null { return this.buildDoc(false); }
+
   private buildDoc(show = true): any | null {
     const bad: Field[] = [];
     const paper = this.usesPaper() ? this.design : null;
@@ -357,12 +365,17 @@ export class Bench {
     this.form.querySelectorAll('[data-path-group]').forEach((g) => (g.textContent = ''));
     const doc = this.buildDoc(true);
     if (!doc) return;
+    const where = this.rigs.target();
+    if ('error' in where) {
+      this.els.formError.textContent = where.error;
+      return;
+    }
     this.running = true;
     this.els.plots.dataset.state = 'creating';
     (this.els.run as HTMLButtonElement).disabled = true;
     this.setStatus('Creating the session…');
     try {
-      this.session = await api('POST', '/api/sessions', doc);
+      this.session = await api('POST', '/api/sessions', where.rig ? { experiment: doc, rig: where.rig } : doc);
     } catch (e) {
       this.running = false;
       this.els.plots.dataset.state = 'refused';

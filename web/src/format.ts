@@ -38,6 +38,11 @@ const METRICS: Record<string, MetricInfo> = {
   contact_events: { label: 'Contact events', unit: 'count' },
   slip_events: { label: 'Slip events', unit: 'count' },
   current_estimate_mae_A: { label: 'Current estimate MAE', unit: 'mA', scale: 1e3 },
+  // a run on a physical rig (docs/rig.md)
+  rig_samples_received: { label: 'Samples from the rig', unit: 'count' },
+  rig_commands_clamped: { label: 'Commands clamped to the rig’s range', unit: 'count' },
+  rig_latency_p50_s: { label: 'Rig latency p50 (sample in → command out)', unit: 'µs', scale: 1e6 },
+  rig_latency_p99_s: { label: 'Rig latency p99 (sample in → command out)', unit: 'µs', scale: 1e6 },
 };
 
 /** Label, unit and scaled value of a metric; unknown metrics get their unit from the name's suffix. */

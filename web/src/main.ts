@@ -1,19 +1,25 @@
-// maglev-lab front end: sign in, lab bench, history. Nothing secret is kept in the page: the
-// session is the server's HttpOnly cookie.
+// maglev-lab front end: sign in, lab bench, history, courses (students) and the instructor's
+// pages. Nothing secret is kept in the page: the session is the server's HttpOnly cookie.
 import './style.css';
 import { api, ApiError, type PresetsResponse, type User } from './api';
 import { Bench } from './bench';
 import { History } from './history';
+import { StudentCourses } from './courses';
+import { Instructor } from './instructor';
 import { resetStats } from './traceview';
 
 const $ = <T extends HTMLElement>(s: string) => document.querySelector(s) as T;
 let bench: Bench | null = null;
 let history: History | null = null;
+let courses: StudentCourses | null = null;   // students: their courses, assignments and grades
+let teaching: Instructor | null = null;       // instructors and admins: courses, assignments, submissions
 
 resetStats();
 
-function show(id: 'login' | 'bench' | 'history') {
-  for (const s of ['login', 'bench', 'history']) $(`#${s}`).hidden = s !== id;
+type View = 'login' | 'bench' | 'history' | 'courses' | 'instructor';
+
+function show(id: View) {
+  for (const s of ['login', 'bench', 'history', 'courses', 'instructor']) $(`#${s}`).hidden = s !== id;
   const signedIn = id !== 'login';
   $('nav').hidden = !signedIn;
   $('.who').hidden = !signedIn;
@@ -34,9 +40,16 @@ async function enter(user: User) {
     $('#bench').innerHTML = `<p class="form-error" role="alert">The server could not list the rigs (GET /api/presets: ${(e as Error).message}). The lab bench needs them; try again later or tell your instructor.</p>`;
     return;
   }
-  bench = new Bench($('#bench'), presets);
+  bench = new Bench($('#bench'), presets, user.role !== 'student');
   history = new History($('#history'), presets.presets.map((p) => p.preset));
   bench.onRunEnded = () => void history?.load();
+  const teacher = user.role === 'instructor' || user.role === 'admin';
+  $('.tab[data-tab="courses"]').hidden = teacher;
+  $('.tab[data-tab="instructor"]').hidden = !teacher;
+  // the bench's current document (null while a field is invalid), for "submit the bench's controller"
+  const benchDoc = () => bench?.currentDocument() ?? null;
+  if (teacher) teaching = new Instructor($('#instructor'), presets);
+  else courses = new StudentCourses($('#courses'), benchDoc);
   show('bench');
   void history.load();
 }
@@ -78,9 +91,11 @@ $('#logout').addEventListener('click', async () => {
 });
 
 document.querySelectorAll<HTMLButtonElement>('.tab').forEach((b) => b.addEventListener('click', () => {
-  const t = b.dataset.tab as 'bench' | 'history';
+  const t = b.dataset.tab as View;
   show(t);
   if (t === 'history') void history?.load();
+  if (t === 'courses') void courses?.load();
+  if (t === 'instructor') void teaching?.load();
 }));
 
 void boot();

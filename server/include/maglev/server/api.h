@@ -20,6 +20,8 @@
 
 namespace maglev::server {
 
+class RigManager;
+
 namespace http = boost::beast::http;
 using Request = http::request<http::string_body>;
 using Response = http::response<http::string_body>;
@@ -37,9 +39,14 @@ struct Route {
 // The OpenAPI 3 document of the whole API (compiled in from server/openapi.json).
 const nlohmann::json& openapi_document();
 
+class GradingJobs;   // grading_jobs.h
+
 class App {
  public:
   App(Store& store, SessionManager& sessions, const ServerOptions& options, ServerMetrics& metrics);
+  // The runner of grading jobs (submissions and regrades are queued in the store and the runner
+  // woken). Without one, jobs stay queued until a runner starts.
+  void set_grading_jobs(GradingJobs* jobs) { grading_jobs_ = jobs; }
 
   Response handle(const Request& request, const RequestContext& context);
 
@@ -47,6 +54,8 @@ class App {
   // header and the caller's right to watch. Returns the session, or sets *refusal.
   std::shared_ptr<LabSession> authorize_stream(const Request& request, Response* refusal);
 
+  // The physical rigs (null on a server without any): rig routes answer 404 "no physical rig".
+  void set_rigs(RigManager* rigs) { rigs_ = rigs; }
   static const std::vector<Route>& routes();
   const ServerOptions& options() const { return options_; }
   SessionManager& sessions() { return sessions_; }
@@ -70,6 +79,8 @@ class App {
   ServerOptions options_;
   ServerMetrics& metrics_;
   LoginLimiter login_limiter_;
+  RigManager* rigs_ = nullptr;
+  GradingJobs* grading_jobs_ = nullptr;
 };
 
 // Percent-decoding of a URL path or query component; nullopt for a malformed escape.

@@ -9,6 +9,7 @@
 #include "maglev/sim/simulated_rig.h"
 #include "maglev/server/store.h"
 
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -16,14 +17,19 @@ namespace maglev::server {
 
 class LiveRun {
  public:
-  // Parses the document (throws config::ConfigError) and builds the rig and the loop; the loop
-  // is started (the first measurement taken) but no sample is stepped.
+  // Parses the document (throws config::ConfigError) and builds the simulated rig and the loop;
+  // the loop is started (the first measurement taken) but no sample is stepped.
   LiveRun(const nlohmann::json& document, const config::ParseOptions& options);
+  // The same on another plant (a physical rig's driver), built from the parsed experiment by
+  // make_plant. The loop is not started: whoever owns the plant's device calls loop().start().
+  LiveRun(const nlohmann::json& document, const config::ParseOptions& options,
+          const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant);
 
   const config::Experiment& experiment() const { return experiment_; }
   control::Loop& loop() { return *loop_; }
   const control::Loop& loop() const { return *loop_; }
-  const sim::SimulatedRig& rig() const { return *rig_; }
+  const control::Plant& plant() const { return *plant_; }
+  control::Plant& plant() { return *plant_; }
 
   // A live change, effective from the next sample (loop().samples_done()):
   //   {"reference": {...}}   merged into the current reference (a different "type" replaces it)
@@ -39,7 +45,7 @@ class LiveRun {
 
  private:
   config::Experiment experiment_;
-  std::unique_ptr<sim::SimulatedRig> rig_;
+  std::unique_ptr<control::Plant> plant_;
   std::unique_ptr<control::Loop> loop_;
   std::unique_ptr<control::Reference> reference_;     // after a change (else the experiment's)
   std::unique_ptr<control::Controller> controller_;   // after a change

@@ -36,6 +36,11 @@ struct ServerOptions {
   std::string password_cost = "interactive";   // interactive | moderate | minimal (tests only)
   bool demo_accounts = true;               // create a demo instructor and student on an empty database
   double token_lifetime_s = 7 * 24 * 3600.0;
+  std::string rigs;                        // rig config file (docs/rig.md); empty: no physical rig
+  double rig_viewer_timeout_s = 5.0;       // physical rig session without a viewer this long: stopped
+  double rig_idle_s = 120.0;               // slot released when its holder runs nothing this long
+  double rig_sample_timeout_periods = 10.0; // missing samples before a rig session faults
+  int rig_realtime_priority = 10;          // SCHED_FIFO priority of the rig threads (0: normal scheduling)
 
   HashCost hash_cost() const;
 };

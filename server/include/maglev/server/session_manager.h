@@ -21,6 +21,7 @@
 #include "maglev/server/server_metrics.h"
 #include "maglev/server/store.h"
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <deque>
@@ -65,6 +66,9 @@ class LabSession {
   // {id, run_id, state, preset, controller_type, samples_done, samples_total, t_s, late_ticks,
   //  viewers, reference, controller, outcome/reason when ended}
   nlohmann::json status();
+  SessionState state();
+  std::string end_reason();   // "" until the session has ended
+  bool on_physical_rig() const { return external_; }
 
  private:
   friend class SessionManager;
@@ -90,6 +94,16 @@ class LabSession {
   nlohmann::json pending_events_ = nlohmann::json::array();
   std::vector<std::weak_ptr<Viewer>> viewers_;
   std::vector<std::string> columns_;
+  // A session on a physical rig: its plant is paced by the rig's samples, so the scheduler does
+  // not step it; the rig's own thread does (SessionManager::start_external/step_external).
+  // The scheduler never takes an external session's lock while it runs (a normal thread that
+  // a busy machine preempts with the lock held would stall the rig's real-time thread): it
+  // reads finished_ instead, set once the session has ended.
+  bool external_ = false;
+  std::atomic<bool> finished_{false};
+  std::string rig_id_;
+  std::chrono::steady_clock::time_point viewer_seen_{};   // last time the session had a viewer
+  std::function<nlohmann::json()> extra_metrics_;         // merged into the run's metrics at the end
   bool ended() const {
     return state_ != SessionState::created && state_ != SessionState::running && state_ != SessionState::paused;
   }
@@ -106,6 +120,25 @@ class SessionManager {
   // 429 or 400), stores the run (outcome running) and returns the session, created (not
   // started) unless start is true.
   std::shared_ptr<LabSession> create(const User& owner, const nlohmann::json& document, bool start);
+  // The same on a physical rig (rig_manager.h): make_plant builds the rig's driver from the
+  // parsed experiment (and may throw config::ConfigError or SessionError); the run is stored
+  // with rig = rig_id. The scheduler does not step it: the rig's thread calls start_external()
+  // once the session is running and then step_external() until it returns false.
+  std::shared_ptr<LabSession> create_external(
+      const User& owner, const nlohmann::json& document, bool start, const std::string& rig_id,
+      const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant,
+      std::function<nlohmann::json()> extra_metrics);
+  // The rig's thread: takes the first measurement (the rig's sample 0). Returns false (the
+  // session has ended, with outcome fault and the reason when the rig failed).
+  bool start_external(LabSession& s);
+  // One sample of an external session: blocks until the rig's next sample. Returns false once
+  // the session has ended (completed, stopped, or fault with the rig's reason).
+  bool step_external(LabSession& s);
+  // While an external session waits to be started: stops it after idle_timeout_s untouched.
+  // Returns false once it has ended.
+  bool idle_external(LabSession& s);
+  // Ends an external session from the rig's side (the rig went away before it started, say).
+  void fault_external(LabSession& s, const std::string& reason);
   std::shared_ptr<LabSession> find(const std::string& id);
   std::vector<std::shared_ptr<LabSession>> list(std::optional<std::int64_t> owner_id);
 
@@ -127,7 +160,10 @@ class SessionManager {
   void drain_store();
 
  private:
+  std::shared_ptr<LabSession> admit(const User& owner, std::shared_ptr<LabSession> s, bool start,
+                                    const std::string& rig);
   void scheduler_loop(size_t index);
+  void watch_external(LabSession& s, std::chrono::steady_clock::time_point now);
   void writer_loop();
   void enqueue(std::function<void(Store&)> job);
   // With s.mutex_ held:
@@ -137,6 +173,7 @@ class SessionManager {
   void finish(LabSession& s, SessionState state, const std::string& reason);
   void broadcast(LabSession& s, std::shared_ptr<const std::string> message, bool binary);
   void add_event(LabSession& s, nlohmann::json event);
+  void note_events(LabSession& s, long sample);
 
   Store& store_;
   ServerOptions options_;

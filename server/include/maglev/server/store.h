@@ -118,9 +118,14 @@ struct RunPage {
   std::int64_t total = 0;                 // matching runs, ignoring limit/offset
 };
 
+class CourseStore;   // course_store.h
+
 class Store {
  public:
   virtual ~Store() = default;
+
+  // courses, enrolments, assignments, submissions, grades and grading jobs (course_store.h)
+  virtual CourseStore& courses() = 0;
 
   // users
   virtual std::int64_t create_user(const std::string& username, Role role,

@@ -1,0 +1,437 @@
+// RigManager: the physical rigs' threads, their sessions and their queues (see rig_manager.h).
+#include "maglev/server/rig_manager.h"
+
+#include "maglev/rig/rig_plant.h"
+#include "maglev/rig/serial_link.h"
+#include "maglev/sim/simulated_rig.h"
+
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <cstring>
+#include <pthread.h>
+#include <sched.h>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+namespace maglev::server {
+
+using nlohmann::json;
+using clock_type = std::chrono::steady_clock;
+
+namespace {
+
+// The rig's driver, keeping the link it talks over alive for as long as the session's loop
+// may use it (the rig thread may meanwhile replace a link that went away).
+class LinkedRigPlant final : public control::Plant {
+ public:
+  LinkedRigPlant(std::shared_ptr<rig::SerialLink> link, const rig::RigHello& hello, const rig::RigConfig& config,
+                 double sample_time_s, const rig::RigPlantOptions& options)
+      : link_(std::move(link)), plant_(*link_, hello, config, sample_time_s, options) {}
+  std::span<const std::string> state_names() const override { return plant_.state_names(); }
+  int gap_index() const override { return plant_.gap_index(); }
+  double sample_time_s() const override { return plant_.sample_time_s(); }
+  control::Measurement start() override { return plant_.start(); }
+  control::Measurement apply(double command) override { return plant_.apply(command); }
+  std::span<const double> true_state() const override { return plant_.true_state(); }
+  rig::RigPlant& driver() { return plant_; }
+
+ private:
+  std::shared_ptr<rig::SerialLink> link_;
+  rig::RigPlant plant_;
+};
+
+std::string firmware_text(const rig::RigHello& h) {
+  return std::to_string(h.fw_major) + "." + std::to_string(h.fw_minor) + "." + std::to_string(h.fw_patch);
+}
+
+bool same_experiment(const json& a, const json& b) {
+  for (const char* k : {"plant", "controller", "reference", "sample_time_s", "duration_s"})
+    if (a.value(k, json()) != b.value(k, json())) return false;
+  return true;
+}
+
+}  // namespace
+
+struct RigManager::Rig {
+  rig::RigConfig config;
+  mutable std::mutex mutex;                 // everything below but the thread
+  std::condition_variable wake;
+  std::shared_ptr<rig::SerialLink> link;    // the rig thread replaces it; sessions keep theirs
+  std::optional<rig::RigHello> hello;
+  std::string offline_reason = "not connected yet";
+  bool in_service = true;
+  RigQueue queue;
+  std::shared_ptr<LabSession> session;      // the live session on the rig, if any
+  LinkedRigPlant* plant = nullptr;          // its driver (owned by the session's LiveRun)
+  std::thread thread;
+
+  Rig(rig::RigConfig c, double idle_s) : config(std::move(c)), queue(config.slot_s, idle_s) {}
+  bool online() const { return link && hello; }
+};
+
+RigManager::RigManager(std::vector<rig::RigConfig> rigs, SessionManager& sessions, Store& store,
+                       const ServerOptions& options)
+    : sessions_(sessions), store_(store), options_(options) {
+  for (auto& c : rigs) rigs_.push_back(std::make_unique<Rig>(std::move(c), options_.rig_idle_s));
+  for (auto& r : rigs_) {
+    Rig* p = r.get();
+    r->thread = std::thread([this, p] { rig_loop(*p); });
+  }
+}
+
+RigManager::~RigManager() { shutdown(); }
+
+void RigManager::shutdown() {
+  if (stopping_.exchange(true)) return;
+  for (auto& r : rigs_) {
+    std::shared_ptr<LabSession> s;
+    {
+      std::lock_guard lock(r->mutex);
+      s = r->session;
+    }
+    if (s) {
+      try {
+        sessions_.stop(*s, "server shut down");
+      } catch (const SessionError&) {
+        // already ended
+      }
+    }
+    r->wake.notify_all();
+  }
+  for (auto& r : rigs_)
+    if (r->thread.joinable()) r->thread.join();
+}
+
+RigManager::Rig& RigManager::find(const std::string& id) {
+  for (auto& r : rigs_)
+    if (r->config.id == id) return *r;
+  throw SessionError(404, "no physical rig '" + id + "' on this server (GET /api/rigs lists them)");
+}
+
+void RigManager::sleep_for(std::chrono::milliseconds d) {
+  const auto until = clock_type::now() + d;
+  while (!stopping_ && clock_type::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+}
+
+json RigManager::describe_locked(const Rig& r, const User& viewer) const {
+  const auto now = clock_type::now();
+  const bool staff = viewer.role != Role::student;
+  const auto holder = r.queue.holder();
+  std::string state = !r.in_service ? "out_of_service" : !r.online() ? "offline" : (r.session || holder) ? "busy" : "online";
+  json j = {{"id", r.config.id},
+            {"preset", r.config.preset},
+            {"description", r.config.description},
+            {"state", state},
+            {"reason", r.online() ? "" : r.offline_reason},
+            {"in_service", r.in_service},
+            {"firmware", r.hello ? json(firmware_text(*r.hello)) : json(nullptr)},
+            {"sample_time_s", r.hello ? json(r.hello->sample_period_s()) : json(nullptr)},
+            {"command_min", r.hello ? json(r.hello->command_min) : json(nullptr)},
+            {"command_max", r.hello ? json(r.hello->command_max) : json(nullptr)},
+            {"slot_s", r.config.slot_s},
+            {"gating", r.config.gating},
+            {"you_hold", holder && holder->user_id == viewer.id},
+            {"holder", holder ? json(staff || holder->user_id == viewer.id ? holder->username : "another user") : json(nullptr)},
+            {"slot_remaining_s", r.queue.slot_remaining_s(now)},
+            {"queue_length", r.queue.waiting().size()},
+            {"position", r.queue.position(viewer.id)},
+            {"estimated_wait_s", r.queue.estimated_wait_s(viewer.id, now)}};
+  const bool sees_session = r.session && (staff || r.session->owner_id() == viewer.id);
+  j["session_id"] = sees_session ? json(r.session->id()) : json(nullptr);
+  if (staff) {
+    json q = json::array();
+    for (const auto& e : r.queue.waiting()) q.push_back(e.username);
+    j["queue"] = q;
+    j["device"] = r.config.device;
+    if (r.link) {
+      const auto c = r.link->counters();
+      j["link"] = {{"frames_ok", c.frames_ok},           {"crc_errors", c.crc_errors},
+                   {"framing_errors", c.framing_errors}, {"version_errors", c.version_errors},
+                   {"unknown_types", c.unknown_types},   {"bytes_discarded", c.bytes_discarded},
+                   {"bytes_received", c.bytes_received}, {"frames_sent", c.frames_sent}};
+    }
+  }
+  return j;
+}
+
+json RigManager::list(const User& viewer) {
+  json out = json::array();
+  for (auto& r : rigs_) {
+    std::lock_guard lock(r->mutex);
+    out.push_back(describe_locked(*r, viewer));
+  }
+  return out;
+}
+
+json RigManager::describe(const User& viewer, const std::string& rig_id) {
+  Rig& r = find(rig_id);
+  std::lock_guard lock(r.mutex);
+  return describe_locked(r, viewer);
+}
+
+json RigManager::join(const User& user, const std::string& rig_id) {
+  Rig& r = find(rig_id);
+  std::lock_guard lock(r.mutex);
+  if (!r.in_service) throw SessionError(409, "rig " + rig_id + " is out of service; its queue is closed");
+  r.queue.join(user.id, user.username, clock_type::now());
+  return describe_locked(r, user);
+}
+
+void RigManager::release(Rig& r, const RigQueue::Release& why) {
+  if (r.session && r.session->owner_id() == why.user_id) {
+    auto s = r.session;
+    // stop() takes the session's lock, which the rig thread holds while it waits for a sample:
+    // at most one sample period. The rig thread then sees the end and makes the rig safe.
+    try {
+      sessions_.stop(*s, "rig slot ended: " + why.reason);
+    } catch (const SessionError&) {
+      // it had ended already
+    }
+  }
+}
+
+json RigManager::leave(const User& user, const std::string& rig_id) {
+  Rig& r = find(rig_id);
+  std::lock_guard lock(r.mutex);
+  if (r.queue.position(user.id) < 0) throw SessionError(409, "you are not in the queue of rig " + rig_id);
+  if (auto rel = r.queue.leave(user.id, clock_type::now())) release(r, *rel);
+  return describe_locked(r, user);
+}
+
+json RigManager::end_slot(const User& instructor, const std::string& rig_id) {
+  if (instructor.role == Role::student) throw SessionError(403, "this needs the instructor role");
+  Rig& r = find(rig_id);
+  std::lock_guard lock(r.mutex);
+  auto rel = r.queue.end_slot(clock_type::now(), "ended by " + instructor.username);
+  if (!rel) throw SessionError(409, "nobody holds rig " + rig_id + " now");
+  release(r, *rel);
+  return describe_locked(r, instructor);
+}
+
+json RigManager::set_in_service(const User& instructor, const std::string& rig_id, bool in_service) {
+  if (instructor.role == Role::student) throw SessionError(403, "this needs the instructor role");
+  Rig& r = find(rig_id);
+  std::lock_guard lock(r.mutex);
+  if (!in_service && r.in_service) {
+    if (auto h = r.queue.holder()) release(r, {h->user_id, "rig taken out of service by " + instructor.username});
+    r.queue.clear(clock_type::now());
+  }
+  r.in_service = in_service;
+  return describe_locked(r, instructor);
+}
+
+bool RigManager::passed_gating(const User& user, const json& expanded, const std::string& preset) {
+  RunQuery q;
+  q.owner_id = user.id;
+  q.preset = preset;
+  q.outcome = "completed";
+  q.limit = 1000;
+  for (const auto& run : store_.list_runs(q).runs) {
+    if (run.rig.rfind("sim:", 0) != 0) continue;
+    if (!run.metrics.is_object() || run.metrics.value("contact_events", 1.0) != 0.0) continue;
+    auto detail = store_.get_run(run.id);
+    if (detail && same_experiment(detail->document, expanded)) return true;
+  }
+  return false;
+}
+
+std::shared_ptr<LabSession> RigManager::create_session(const User& user, const std::string& rig_id, const json& document,
+                                                       bool start) {
+  Rig& r = find(rig_id);
+  std::unique_lock lock(r.mutex);
+  if (!r.in_service) throw SessionError(409, "rig " + rig_id + " is out of service");
+  const auto holder = r.queue.holder();
+  if (!holder || holder->user_id != user.id)
+    throw SessionError(409, "rig " + rig_id + ": you do not hold its slot (POST /api/rigs/" + rig_id +
+                                "/queue asks for it; position " + std::to_string(r.queue.position(user.id)) + ")");
+  if (!r.online()) throw SessionError(409, "rig " + rig_id + " is offline: " + r.offline_reason);
+  if (r.session) throw SessionError(409, "rig " + rig_id + " already runs a session (" + r.session->id() + ")");
+  if (r.config.gating) {
+    config::ParseOptions popts = sim::parse_options();
+    popts.max_duration_s = options_.max_session_s;
+    const auto ex = config::parse_experiment(document, popts);   // throws ConfigError
+    if (ex.plant.preset != r.config.preset)
+      throw config::ConfigError({{"plant.preset", ex.plant.preset, "rig " + rig_id + " is a " + r.config.preset + " rig"}});
+    lock.unlock();   // the store's reads take a while; the slot cannot move to someone else meanwhile but by leave/end
+    const bool ok = passed_gating(user, ex.document, ex.plant.preset);
+    lock.lock();
+    if (!ok)
+      throw SessionError(403, "rig " + rig_id + " needs a completed run of this same experiment on the simulated twin "
+                                  "without contact events first: run it on the twin, then on the rig");
+    if (r.session || !r.online()) throw SessionError(409, "rig " + rig_id + " became busy or offline; try again");
+  }
+  auto link = r.link;
+  const auto hello = *r.hello;
+  const auto cfg = r.config;
+  const double timeout_s = options_.rig_sample_timeout_periods * hello.sample_period_s();
+  auto made = std::make_shared<LinkedRigPlant*>(nullptr);   // the driver, once built (for the metrics)
+  auto make_plant = [&](const config::Experiment& ex) -> std::unique_ptr<control::Plant> {
+    if (ex.plant.preset != cfg.preset)
+      throw config::ConfigError({{"plant.preset", ex.plant.preset, "rig " + cfg.id + " is a " + cfg.preset + " rig"}});
+    if (std::abs(ex.sample_time_s - hello.sample_period_s()) > 0.5e-6)
+      throw config::ConfigError({{"sample_time_s", std::to_string(ex.sample_time_s),
+                                  "rig " + cfg.id + " samples every " + std::to_string(hello.sample_period_s()) +
+                                      " s; the experiment must use that sample time"}});
+    rig::RigPlantOptions o;
+    o.missing_sample_timeout = std::chrono::duration_cast<clock_type::duration>(std::chrono::duration<double>(timeout_s));
+    try {
+      auto p = std::make_unique<LinkedRigPlant>(link, hello, cfg, ex.sample_time_s, o);
+      *made = p.get();
+      return p;
+    } catch (const control::ParameterError& e) {
+      throw config::ConfigError({{"plant", ex.plant.preset, e.what()}});
+    }
+  };
+  auto extra = [made]() -> json {
+    if (!*made) return json::object();
+    const auto& d = (*made)->driver();
+    const auto lat = d.latency_summary();
+    return {{"rig_commands_clamped", d.saturations()},
+            {"rig_samples_received", d.samples_received()},
+            {"rig_latency_p50_s", lat.p50_s},
+            {"rig_latency_p99_s", lat.p99_s}};
+  };
+  auto s = sessions_.create_external(user, document, false, rig_id, make_plant, extra);
+  r.session = s;
+  r.plant = *made;
+  r.queue.set_active(true, clock_type::now());
+  lock.unlock();
+  r.wake.notify_all();
+  if (start) sessions_.start(*s);
+  return s;
+}
+
+void RigManager::rig_loop(Rig& r) {
+  // A rig answers each sample within its period: the rig's thread (and the link's reader
+  // thread, which inherits the policy) asks for real-time scheduling, so that a busy machine
+  // (a class of simulated sessions, a build) does not delay the commands. Without the
+  // privilege (CAP_SYS_NICE) it runs as a normal thread, and says so once.
+  if (options_.rig_realtime_priority > 0) {
+    sched_param sp{};
+    sp.sched_priority = options_.rig_realtime_priority;
+    if (const int e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp); e != 0)
+      std::fprintf(stderr, "maglev-lab: rig %s: no real-time priority (%s); its thread runs with normal scheduling\n",
+                   r.config.id.c_str(), std::strerror(e));
+  }
+  auto last_message = clock_type::now();
+  while (!stopping_) {
+    std::shared_ptr<rig::SerialLink> link;
+    std::shared_ptr<LabSession> session;
+    {
+      std::lock_guard lock(r.mutex);
+      link = r.link;
+      session = r.session;
+      if (auto rel = r.queue.expire(clock_type::now())) release(r, *rel);
+    }
+    if (!link) {
+      std::shared_ptr<rig::SerialLink> fresh;
+      std::optional<rig::RigHello> hello;
+      std::string why;
+      try {
+        fresh = std::make_shared<rig::SerialLink>(r.config.device, r.config.baud);
+        hello = rig::handshake(*fresh, std::chrono::seconds(1));
+        if (hello->preset != r.config.preset)
+          why = "the rig says it is a " + hello->preset + " rig; the rig file says " + r.config.preset;
+      } catch (const std::exception& e) {
+        why = e.what();
+      }
+      {
+        std::lock_guard lock(r.mutex);
+        if (why.empty()) {
+          r.link = fresh;
+          r.hello = hello;
+          r.offline_reason.clear();
+          last_message = clock_type::now();
+          std::fprintf(stderr, "maglev-lab: rig %s online on %s (firmware %s)\n", r.config.id.c_str(),
+                       r.config.device.c_str(), firmware_text(*hello).c_str());
+        } else {
+          if (r.offline_reason != why)
+            std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), why.c_str());
+          r.offline_reason = why;
+        }
+      }
+      if (!why.empty()) sleep_for(std::chrono::milliseconds(1000));
+      continue;
+    }
+    if (session) {
+      run_session(r, session);
+      last_message = clock_type::now();
+      continue;
+    }
+    // Idle: the rig's heartbeats say it is there.
+    auto w = link->wait_message(std::chrono::milliseconds(50));
+    const auto now = clock_type::now();
+    std::string lost;
+    if (w.status == rig::WaitStatus::message) last_message = now;
+    else if (w.status == rig::WaitStatus::disconnected) lost = link->disconnect_reason();
+    else if (now - last_message > std::chrono::seconds(1)) lost = "no heartbeat from the rig for 1 s";
+    if (!lost.empty()) {
+      std::lock_guard lock(r.mutex);
+      if (!r.session) {
+        std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), lost.c_str());
+        r.offline_reason = lost;
+        r.link.reset();
+        r.hello.reset();
+      }
+    }
+  }
+}
+
+void RigManager::run_session(Rig& r, const std::shared_ptr<LabSession>& s) {
+  auto link = [&] {
+    std::lock_guard lock(r.mutex);
+    return r.link;
+  }();
+  // Wait for the session to start (or to end unstarted), watching the link meanwhile.
+  for (;;) {
+    const auto st = s->state();
+    if (st == SessionState::running) break;
+    if (st != SessionState::created || stopping_ || !sessions_.idle_external(*s)) break;
+    auto w = link->wait_message(std::chrono::milliseconds(20));
+    if (w.status == rig::WaitStatus::disconnected) {
+      sessions_.fault_external(*s, "rig " + r.config.id + " disconnected before the run started: " +
+                                       link->disconnect_reason());
+      break;
+    }
+  }
+  if (s->state() == SessionState::running && !stopping_) {
+    if (sessions_.start_external(*s)) {
+      long n = 0;
+      while (sessions_.step_external(*s)) {
+        if (++n % 64 == 0) {   // a slot that ran out ends the session (about every 64 samples)
+          std::lock_guard lock(r.mutex);
+          if (auto rel = r.queue.expire(clock_type::now())) release(r, *rel);
+        }
+      }
+    }
+  }
+  // Whatever ended it: the rig goes safe.
+  std::lock_guard lock(r.mutex);
+  if (r.plant) r.plant->driver().safe();
+  else if (link->connected()) {
+    rig_message m{};
+    m.type = RIG_MSG_SAFE;
+    m.u.safe.reason = RIG_FAULT_SAFE_REQUESTED;
+    try {
+      link->send(m);
+    } catch (const std::exception&) {
+      // the link is gone: the rig's own watchdog zeroes the output
+    }
+  }
+  r.plant = nullptr;
+  r.session.reset();
+  r.queue.set_active(false, clock_type::now());
+  // The browser gone (no viewer for rig_viewer_timeout_s): its holder has left, the slot goes on.
+  if (s->end_reason().rfind("no viewer", 0) == 0) r.queue.leave(s->owner_id(), clock_type::now());
+  if (!link->connected()) {
+    r.offline_reason = link->disconnect_reason();
+    std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), r.offline_reason.c_str());
+    r.link.reset();
+    r.hello.reset();
+  }
+  link->clear_queue();
+}
+
+}  // namespace maglev::server
