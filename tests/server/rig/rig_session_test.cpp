@@ -87,6 +87,13 @@ class EmulatorProcess {
   FILE* out_ = nullptr;
 };
 
+// The emulator zeroes its output and stops sampling first, then reports the fault: wait (at
+// most 1 s) for the report.
+std::vector<std::uint8_t> faults_reported(const maglev::rig::Emulator& emu) {
+  for (int i = 0; i < 200 && emu.faults().empty(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  return emu.faults();
+}
+
 std::string write_rig_file(const std::string& dir, const std::string& device, json extra = json::object()) {
   json rig = {{"id", "cauca-1"}, {"device", device}, {"baud", 115200}, {"preset", "cauca-lowcost"},
               {"description", "test bench"}};
@@ -361,7 +368,7 @@ TEST(RigSession, ServerKilledTheRigWatchdogZeroesTheOutput) {
   std::printf("server killed: the rig's watchdog zeroed the output %.1f ms later\n", after_ms);
   EXPECT_FALSE(emu.sampling());
   EXPECT_EQ(emu.output(), 0.0);
-  const auto faults = emu.faults();
+  const auto faults = faults_reported(emu);
   ASSERT_FALSE(faults.empty());
   EXPECT_EQ(faults.back(), RIG_FAULT_WATCHDOG);
   EXPECT_LE(after_ms, 50.0 + 25.0) << "the watchdog's 50 ms, and a scheduling margin";
@@ -393,7 +400,7 @@ TEST(RigSession, ViewerGoneStopsTheSessionAndReleasesTheSlot) {
   EXPECT_NE(run["reason"].get<std::string>().find("no viewer"), std::string::npos) << run.dump();
   for (int i = 0; i < 100 && emu.sampling(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_FALSE(emu.sampling()) << "the rig was made safe";
-  const auto faults = emu.faults();
+  const auto faults = faults_reported(emu);
   ASSERT_FALSE(faults.empty());
   EXPECT_EQ(faults.back(), RIG_FAULT_SAFE_REQUESTED);
   const json rig = ben.request(http::verb::get, "/api/rigs/cauca-1").js();
