@@ -425,15 +425,24 @@ TEST(ServerLimits, IdleSessionsStopAndOversizedWebSocketMessagesClose) {
   auto r = c.post("/api/sessions", three_seconds("cauca_pd_table4.json"));
   ASSERT_EQ(r.status, 201);
   const std::string id = r.js()["id"];
+  {
+    // Over max_ws_message_bytes: the server closes that viewer's stream (long before 5 s).
+    // On its own connection: a pong queued behind frames could otherwise be cut by that close.
+    Viewer big(server.port(), id, c.cookie);
+    ASSERT_FALSE(big.handshake_error());
+    EXPECT_FALSE(big.send_text(std::string(4096, 'x')));
+    const auto t0 = std::chrono::steady_clock::now();
+    big.read_all(5.0);
+    EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(4));
+  }
   Viewer v(server.port(), id, c.cookie);
   ASSERT_FALSE(v.handshake_error());
   EXPECT_FALSE(v.send_text("ping"));
-  EXPECT_FALSE(v.send_text(std::string(4096, 'x')));   // over max_ws_message_bytes: the server closes
-  v.read_all(5.0);
+  v.read_all(5.0);   // ends when the session stops (idle), or after 5 s
   bool pong = false;
   for (const auto& t : v.texts) pong = pong || t == "{\"type\":\"pong\"}";
   EXPECT_TRUE(pong);
-  // the session itself is unaffected, and stops when idle
+  // the session itself is unaffected by the closed viewer, and stops when idle
   std::this_thread::sleep_for(std::chrono::milliseconds(1600));
   auto st = c.get("/api/sessions/" + id).js();
   EXPECT_EQ(st["state"], "stopped");
