@@ -1,7 +1,11 @@
 // The Loop and its Trace (see loop.h).
 #include "maglev/control/loop.h"
 
+#include <sys/mman.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdint>
 #include <mutex>
 #include <utility>
 #include <cmath>
@@ -36,7 +40,26 @@ class BlockPool {
         return block;
       }
     }
-    return {std::unique_ptr<double[]>(new double[values]), values};
+    std::unique_ptr<double[]> block(new double[values]);
+    populate(block.get(), values);
+    return {std::move(block), values};
+  }
+  // Maps the first kPopulateValues values of a fresh block in one call, where the kernel can
+  // (Linux >= 5.14): the trace is then written without page faults, which on this project's
+  // virtual machines cost 11-14 us per 4 KiB page against 7.5 us populated in one call, and
+  // which a real-time session would otherwise take in its loop (BENCHMARKS.md). Best effort:
+  // an older kernel or a refusal leaves the pages to fault in as they are written.
+  static void populate(double* block, size_t values) noexcept {
+#ifdef MADV_POPULATE_WRITE
+    static const auto page = static_cast<std::uintptr_t>(sysconf(_SC_PAGESIZE));
+    const auto begin = reinterpret_cast<std::uintptr_t>(block);
+    const auto end = begin + std::min(values, kPopulateValues) * sizeof(double);
+    const std::uintptr_t first = (begin + page - 1) / page * page, last = end / page * page;
+    if (last > first) madvise(reinterpret_cast<void*>(first), last - first, MADV_POPULATE_WRITE);
+#else
+    (void)block;
+    (void)values;
+#endif
   }
   void give(std::unique_ptr<double[]> block, size_t values) noexcept {
     if (!block || values > kMaxBlockValues) return;
@@ -56,6 +79,7 @@ class BlockPool {
  private:
   static constexpr size_t kMaxHeldValues = (64u << 20) / sizeof(double);
   static constexpr size_t kMaxBlockValues = (16u << 20) / sizeof(double);
+  static constexpr size_t kPopulateValues = (32u << 20) / sizeof(double);
   std::mutex mutex_;
   std::vector<std::pair<std::unique_ptr<double[]>, size_t>> blocks_;
   size_t held_ = 0;

@@ -28,7 +28,8 @@ namespace maglev::control {
 // back to a small process-wide pool (at most 64 MiB in all) and the next reserve() of a trace
 // that fits takes it: a fresh block costs one page fault per 4 KiB on its first write, which
 // was a third of the time of a 10 s batch run (BENCHMARKS.md), and grading and a busy server
-// create traces one after another.
+// create traces one after another. A fresh block has its first 32 MiB mapped in one call when
+// it is taken (MADV_POPULATE_WRITE), so a real-time loop that fills it takes no page faults.
 class Trace {
  public:
   Trace() = default;
