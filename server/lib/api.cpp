@@ -309,6 +309,7 @@ Response App::dispatch(Call& call) {
     const std::int64_t expires = unix_ms() + static_cast<std::int64_t>(options_.token_lifetime_s * 1000);
     const bool cookie = pat == "/api/login";
     store_.create_token(token_hash(token), {user->id, cookie ? "session" : "api", expires});
+    store_.purge_expired_tokens(unix_ms());   // expired tokens are never found; this keeps the table small
     if (cookie) {
       auto res = json_response(req, http::status::ok, {{"user", user_json(*user)}, {"expires_at_ms", expires}});
       res.set(http::field::set_cookie, std::string(kCookie) + "=" + token + "; Path=/; HttpOnly; SameSite=Strict; Max-Age=" +

@@ -3,6 +3,7 @@
 
 #include "maglev/grading/batch.h"
 #include "maglev/server/course_store.h"
+#include "thread_name.h"
 
 #include <chrono>
 #include <exception>
@@ -39,7 +40,10 @@ GradingJobs::~GradingJobs() {
 int GradingJobs::start() {
   const int n = store_.courses().requeue_running_jobs();
   if (n > 0 && log_) log_("queued " + std::to_string(n) + " grading job(s) left running by an earlier stop again");
-  if (!thread_.joinable()) thread_ = std::thread([this] { worker(); });
+  if (!thread_.joinable()) thread_ = std::thread([this] {
+      name_this_thread("mlab-grading");
+      worker();
+    });
   return n;
 }
 

@@ -4,6 +4,7 @@
 #include "maglev/rig/rig_plant.h"
 #include "maglev/rig/serial_link.h"
 #include "maglev/sim/simulated_rig.h"
+#include "thread_name.h"
 
 #include <cmath>
 #include <condition_variable>
@@ -304,6 +305,7 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
 }
 
 void RigManager::rig_loop(Rig& r) {
+  name_this_thread("mlab-rig-" + r.config.id);
   // A rig answers each sample within its period: the rig's thread (and the link's reader
   // thread, which inherits the policy) asks for real-time scheduling, so that a busy machine
   // (a class of simulated sessions, a build) does not delay the commands. Without the

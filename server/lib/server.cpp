@@ -1,11 +1,14 @@
 // Listener, HTTP session and WebSocket session on Boost.Beast (see server.h).
 #include "maglev/server/server.h"
 
+#include "thread_name.h"
+
 #include "maglev/server/rig_manager.h"
 
 #include "maglev/server/grading_jobs.h"
 
 #include <boost/asio/signal_set.hpp>
+#include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
@@ -162,7 +165,8 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
 // ---------------------------------------------------------------- HTTP session
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(tcp::socket&& socket, App& app) : stream_(std::move(socket)), app_(app) {
+  HttpSession(tcp::socket&& socket, App& app, net::io_context& handlers)
+      : stream_(std::move(socket)), app_(app), handlers_(handlers) {
     beast::error_code ec;
     auto ep = stream_.socket().remote_endpoint(ec);
     client_ = ec ? "unknown" : ep.address().to_string();
@@ -208,10 +212,20 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       std::make_shared<WebSocketSession>(stream_.release_socket(), app_, std::move(session))->run(std::move(req));
       return;
     }
-    send(app_.handle(req, RequestContext{client_}));
+    // The request is answered on a handler thread, not here: a handler may hash a password
+    // (argon2id, tens of milliseconds), write to SQLite or replay a run in batch, and a network
+    // thread that did so would hold up the frames of every viewer it serves. The connection
+    // reads its next request only after this answer is written, so nothing else touches it
+    // meanwhile.
+    stream_.expires_never();
+    net::post(handlers_, [self = shared_from_this(), req = std::move(req)]() mutable {
+      Response res = self->app_.handle(req, RequestContext{self->client_});
+      net::post(self->stream_.get_executor(), [self, res = std::move(res)]() mutable { self->send(std::move(res)); });
+    });
   }
 
   void send(Response res) {
+    stream_.expires_after(std::chrono::seconds(30));
     auto sp = std::make_shared<Response>(std::move(res));
     const bool close = !sp->keep_alive();
     http::async_write(stream_, *sp, [self = shared_from_this(), sp, close](beast::error_code ec, std::size_t) {
@@ -240,6 +254,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   beast::tcp_stream stream_;
   beast::flat_buffer buffer_;
   App& app_;
+  net::io_context& handlers_;
   std::string client_;
   std::optional<http::request_parser<http::string_body>> parser_;
   std::array<char, 16384> drain_{};
@@ -248,7 +263,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 // ---------------------------------------------------------------- listener
 class Listener : public std::enable_shared_from_this<Listener> {
  public:
-  Listener(net::io_context& ioc, tcp::endpoint endpoint, App& app) : ioc_(ioc), acceptor_(net::make_strand(ioc)), app_(app) {
+  Listener(net::io_context& ioc, tcp::endpoint endpoint, App& app, net::io_context& handlers)
+      : ioc_(ioc), acceptor_(net::make_strand(ioc)), app_(app), handlers_(handlers) {
     beast::error_code ec;
     acceptor_.open(endpoint.protocol(), ec);
     if (!ec) acceptor_.set_option(net::socket_base::reuse_address(true), ec);
@@ -273,12 +289,13 @@ class Listener : public std::enable_shared_from_this<Listener> {
   }
   void on_accept(beast::error_code ec, tcp::socket socket) {
     if (ec == net::error::operation_aborted) return;
-    if (!ec) std::make_shared<HttpSession>(std::move(socket), app_)->run();
+    if (!ec) std::make_shared<HttpSession>(std::move(socket), app_, handlers_)->run();
     if (acceptor_.is_open()) do_accept();
   }
   net::io_context& ioc_;
   tcp::acceptor acceptor_;
   App& app_;
+  net::io_context& handlers_;
 };
 
 }  // namespace
@@ -292,6 +309,11 @@ struct LabServer::Impl {
   std::unique_ptr<RigManager> rigs;
   std::unique_ptr<App> app;
   net::io_context ioc;
+  // Threads that answer HTTP requests (options.handler_threads), so that the network threads
+  // only move bytes. Joined first when the server goes (see ~LabServer).
+  net::io_context handlers;
+  std::optional<net::executor_work_guard<net::io_context::executor_type>> handlers_work;
+  std::vector<std::thread> handler_threads;
   std::shared_ptr<Listener> listener;
   std::optional<net::signal_set> signals;
 };
@@ -325,12 +347,23 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
   m.app->set_grading_jobs(m.grading_jobs.get());
   for (const auto& line : m.app->create_demo_accounts()) log(line);
   const auto address = net::ip::make_address(options.address);
-  m.listener = std::make_shared<Listener>(m.ioc, tcp::endpoint{address, static_cast<unsigned short>(options.port)}, *m.app);
+  m.listener = std::make_shared<Listener>(m.ioc, tcp::endpoint{address, static_cast<unsigned short>(options.port)},
+                                          *m.app, m.handlers);
+  m.handlers_work.emplace(m.handlers.get_executor());
+  for (int i = 0; i < options.handler_threads; ++i)
+    m.handler_threads.emplace_back([&m, i] {
+      name_this_thread("mlab-http-" + std::to_string(i));
+      m.handlers.run();
+    });
   m.listener->run();
 }
 
 LabServer::~LabServer() {
   stop();
+  // Requests being answered finish; queued ones are dropped with their connections.
+  impl_->handlers_work.reset();
+  impl_->handlers.stop();
+  for (auto& t : impl_->handler_threads) t.join();
   if (impl_->rigs) impl_->rigs->shutdown();
   impl_->sessions->shutdown();
 }
@@ -346,7 +379,11 @@ void LabServer::run(bool handle_signals) {
     m.signals->async_wait([this](beast::error_code, int) { stop(); });
   }
   std::vector<std::thread> threads;
-  for (int i = 1; i < m.options.threads; ++i) threads.emplace_back([&] { m.ioc.run(); });
+  for (int i = 1; i < m.options.threads; ++i)
+    threads.emplace_back([&m, i] {
+      name_this_thread("mlab-net-" + std::to_string(i));
+      m.ioc.run();
+    });
   m.ioc.run();
   for (auto& t : threads) t.join();
 }

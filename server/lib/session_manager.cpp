@@ -2,8 +2,11 @@
 #include "maglev/server/session_manager.h"
 
 #include "maglev/sim/simulated_rig.h"
+#include "thread_name.h"
 
 #include <sodium.h>
+#include <sys/resource.h>
+#include <unistd.h>
 
 #include <array>
 #include <cmath>
@@ -306,6 +309,7 @@ json SessionManager::add_viewer(LabSession& s, std::weak_ptr<Viewer> viewer) {
 }
 
 void SessionManager::scheduler_loop(size_t index) {
+  name_this_thread("mlab-sched-" + std::to_string(index));
   auto next = clock_type::now();
   const auto tick = std::chrono::milliseconds(1);
   std::vector<std::shared_ptr<LabSession>> local;
@@ -595,6 +599,10 @@ void SessionManager::drain_store() {
 }
 
 void SessionManager::writer_loop() {
+  name_this_thread("mlab-writer");
+  // The writer has a second of slack per session (flushes are a second apart), the loops and the
+  // network threads have a millisecond: on a busy machine the writer yields to them.
+  setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), options_.writer_nice);
   std::unique_lock lock(queue_mutex_);
   for (;;) {
     queue_cv_.wait(lock, [&] { return writer_stop_ || !queue_.empty(); });

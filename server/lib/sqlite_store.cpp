@@ -610,6 +610,14 @@ class SqliteStore final : public Store {
     });
   }
 
+  int purge_expired_tokens(std::int64_t now_ms) override {
+    return guarded("purge_expired_tokens", [&] {
+      std::lock_guard lock(writer_->mutex);
+      writer_->db.cached("DELETE FROM tokens WHERE expires_at_ms <= ?")->bind(1, now_ms).run();
+      return writer_->db.changes();
+    });
+  }
+
   // -- runs -----------------------------------------------------------------------------------
 
   std::int64_t create_run(const RunStart& start) override {

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -136,6 +137,7 @@ class Viewer {
         ASSERT_EQ(data.size(), 24u + std::size_t{rows} * cols * 8);
         columns = cols;
         frames.push_back({first, rows});
+        arrivals.push_back(std::chrono::steady_clock::now());
         dropped_reported = dropped;
         const size_t n = std::size_t{rows} * cols;
         const size_t at = values.size();
@@ -161,6 +163,7 @@ class Viewer {
   std::vector<json> events;
   std::vector<std::string> texts;   // every text message, raw
   std::vector<std::pair<std::uint64_t, std::uint32_t>> frames;   // first sample, rows
+  std::vector<std::chrono::steady_clock::time_point> arrivals;   // when each frame was read
   std::vector<double> values;                                    // every row received, row-major
   std::uint32_t columns = 0;
   std::uint32_t dropped_reported = 0;

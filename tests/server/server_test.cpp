@@ -414,6 +414,94 @@ TEST_F(ServerTest, FiveKilohertzSessionStreamsEverySample) {
   EXPECT_EQ(run["outcome"], "completed");
 }
 
+// Requests are answered on handler threads, so a slow one (an argon2id check at the moderate
+// cost, hundreds of milliseconds) does not hold up the frames that the network thread carries.
+// With one network thread and the answers on it, each sign-in would stop the stream for as long
+// as the hash takes; the bound is half of the fastest sign-in, so it holds on a loaded machine.
+TEST(ServerThreads, SlowRequestsDoNotHoldUpTheStreams) {
+  maglev::server::ServerOptions o;
+  o.threads = 1;
+  o.handler_threads = 1;
+  RunningServer server(o);
+  server.add_user("ana", Role::student, "ana-password");
+  server.server().store().create_user(
+      "slow", Role::student, maglev::server::hash_password("slow-password", maglev::server::HashCost::moderate), 0);
+  HttpClient c(server.port());
+  ASSERT_EQ(c.login("ana", "ana-password").status, 200);
+  json doc = three_seconds("cauca_pd_table4.json");
+  doc["duration_s"] = 6.0;
+  auto r = c.post("/api/sessions", doc);
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string id = r.js()["id"];
+  Viewer v(server.port(), id, c.cookie);
+  ASSERT_FALSE(v.handshake_error());
+  std::thread reader([&] { v.read_all(30.0); });
+  ASSERT_EQ(c.post("/api/sessions/" + id + "/start").status, 200);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  using clock = std::chrono::steady_clock;
+  const auto begin = clock::now();
+  double fastest_s = 1e9;
+  for (int i = 0; i < 3 && clock::now() - begin < std::chrono::seconds(4); ++i) {
+    HttpClient slow(server.port());
+    const auto t0 = clock::now();
+    ASSERT_EQ(slow.login("slow", "slow-password").status, 200);
+    fastest_s = std::min(fastest_s, std::chrono::duration<double>(clock::now() - t0).count());
+  }
+  const auto end = clock::now();
+  reader.join();
+  double widest_gap_s = 0.0;
+  for (size_t k = 1; k < v.arrivals.size(); ++k)
+    if (v.arrivals[k] > begin && v.arrivals[k - 1] < end)
+      widest_gap_s = std::max(widest_gap_s, std::chrono::duration<double>(v.arrivals[k] - v.arrivals[k - 1]).count());
+  std::printf("fastest moderate sign-in %.3f s, widest gap between frames meanwhile %.3f s\n", fastest_s, widest_gap_s);
+  EXPECT_GT(fastest_s, 0.05) << "the moderate hash is too fast here for the test to show anything";
+  EXPECT_LT(widest_gap_s, 0.5 * fastest_s) << "fastest sign-in " << fastest_s << " s";
+  std::uint64_t next = 0;
+  for (auto [first, rows] : v.frames) {
+    EXPECT_EQ(first, next);
+    next = first + rows;
+  }
+  EXPECT_EQ(next, 6000u);
+}
+
+// The server's threads carry names (top -H, perf), and the storage writer runs at writer_nice.
+TEST(ServerThreads, NamedThreadsAndALowerPriorityWriter) {
+  maglev::server::ServerOptions o;
+  o.threads = 2;
+  o.handler_threads = 3;
+  o.scheduler_threads = 2;
+  o.writer_nice = 7;
+  RunningServer server(o);
+  const std::vector<std::string> names = {"mlab-net-1", "mlab-http-0", "mlab-http-1", "mlab-http-2",
+                                          "mlab-sched-0", "mlab-sched-1", "mlab-writer", "mlab-grading"};
+  std::map<std::string, int> nice_of;   // thread name -> nice
+  // The network threads start with run(), on the server's own thread: wait for them a little.
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    nice_of.clear();
+    for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
+      std::ifstream comm(task.path() / "comm");
+      std::string name;
+      std::getline(comm, name);
+      std::ifstream stat(task.path() / "stat");
+      std::string line;
+      std::getline(stat, line);
+      if (line.rfind(')') == std::string::npos) continue;   // the thread ended meanwhile
+      std::istringstream fields(line.substr(line.rfind(')') + 2));   // after "pid (comm) "
+      std::string f;
+      for (int k = 3; k <= 19; ++k) fields >> f;   // field 19 is the nice value
+      nice_of[name] = std::stoi(f);
+    }
+    bool all = true;
+    for (const auto& n : names) all = all && nice_of.count(n);
+    if (all) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  for (const auto& n : names) EXPECT_TRUE(nice_of.count(n)) << n;
+  EXPECT_EQ(nice_of["mlab-writer"], 7);
+  EXPECT_EQ(nice_of["mlab-sched-0"], 0);
+  EXPECT_EQ(nice_of["mlab-http-0"], 0);
+}
+
 TEST(ServerLimits, IdleSessionsStopAndOversizedWebSocketMessagesClose) {
   maglev::server::ServerOptions o;
   o.idle_timeout_s = 1.0;

@@ -155,7 +155,9 @@ TEST(StoreMigrations, AppliedAndUserVersionSet) {
   {
     auto db = raw(file);
     EXPECT_EQ(scalar(db, "PRAGMA user_version"), latest);
-    for (const char* table : {"users", "tokens", "runs", "run_changes", "trace_chunks"})
+    for (const char* table : {"users", "tokens", "runs", "run_changes", "trace_chunks", "courses", "enrolments",
+                              "assignments", "submissions", "grades", "grade_overrides", "grading_jobs",
+                              "grading_job_items"})
       EXPECT_TRUE(has_table(db, table)) << table;
     auto mode = db.prepare("PRAGMA journal_mode");
     ASSERT_TRUE(mode.step());
@@ -314,6 +316,22 @@ TEST(StoreTokens, ExpiryAndDeletion) {
   store->delete_token("hash-2");
   EXPECT_FALSE(store->find_token("hash-2", 0));
   store->delete_token("hash-2");  // absent: nothing to do
+}
+
+TEST(StoreTokens, PurgeDeletesOnlyExpiredTokens) {
+  auto store = memory_store();
+  const auto ada = store->create_user("ada", Role::admin, "h", 0);
+  store->create_token("old-1", {ada, "session", 1000});
+  store->create_token("old-2", {ada, "api", 2000});
+  store->create_token("edge", {ada, "api", 3000});
+  store->create_token("live", {ada, "api", 9000});
+  EXPECT_EQ(store->purge_expired_tokens(3000), 3);   // expired at now = expires_at_ms, as find_token says
+  EXPECT_TRUE(store->find_token("live", 3000));
+  // The purged rows are gone, not just hidden: an earlier "now" does not find them again.
+  EXPECT_FALSE(store->find_token("old-1", 0));
+  EXPECT_FALSE(store->find_token("edge", 0));
+  EXPECT_TRUE(store->find_token("live", 0));
+  EXPECT_EQ(store->purge_expired_tokens(3000), 0);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -140,6 +140,8 @@ class Store {
   virtual void create_token(const std::string& token_hash, const Token& token) = 0;
   virtual std::optional<Token> find_token(const std::string& token_hash, std::int64_t now_ms) = 0;
   virtual void delete_token(const std::string& token_hash) = 0;
+  // Deletes the tokens expired at now_ms (find_token ignores them already); returns how many.
+  virtual int purge_expired_tokens(std::int64_t now_ms) = 0;
 
   // runs. Chunks, changes, progress and the finish are accepted only while the run is
   // "running"; chunk n+1 must start where chunk n ended (StoreError otherwise).
