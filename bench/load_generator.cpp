@@ -563,12 +563,12 @@ LevelResult run_level(const Options& o, HttpClient& api, const std::string& toke
     std::vector<std::pair<double, std::string>> busy;
     for (const auto& [tid, nc] : th1) {
       const double before = th0.count(tid) ? th0[tid].second : 0.0;
-      busy.push_back({100.0 * (nc.second - before) / r.run_s, nc.first + "/" + std::to_string(tid)});
+      busy.push_back({100.0 * (nc.second - before) / r.run_s, nc.first});
     }
     std::sort(busy.rbegin(), busy.rend());
     for (std::size_t i = 0; i < busy.size() && i < 4; ++i) {
       char b[96];
-      std::snprintf(b, sizeof b, "%s%.0f%%", i ? " " : "", busy[i].first);
+      std::snprintf(b, sizeof b, "%s%s %.0f%%", i ? ", " : "", busy[i].second.c_str(), busy[i].first);
       r.server_threads += b;
     }
   }

@@ -86,7 +86,7 @@ const std::vector<Field>& fields() {
       INT_FIELD(threads, 1, 64, "network threads (HTTP and WebSocket)"),
       INT_FIELD(handler_threads, 1, 64, "threads answering HTTP requests (password hashing, SQLite writes, replays), off the network threads"),
       INT_FIELD(scheduler_threads, 1, 64, "threads running the real-time session loops"),
-      INT_FIELD(writer_nice, 0, 19, "nice value of the storage writer thread, which has a second of slack where the loops have a millisecond"),
+      INT_FIELD(writer_nice, 0, 19, "nice value of the storage writer thread (0-19); above 0 the loops gain on a machine only the server loads, but other load can then hold the writer back more than a second (docs/server.md)"),
       INT_FIELD(max_body_bytes, 1024, 1LL << 30, "largest request body accepted (413 beyond)"),
       INT_FIELD(max_ws_message_bytes, 256, 1LL << 24, "largest WebSocket message accepted from a client"),
       INT_FIELD(max_sessions_per_user, 1, 10000, "live sessions one user may hold at once"),

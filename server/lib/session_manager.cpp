@@ -23,6 +23,10 @@ using clock_type = std::chrono::steady_clock;
 
 namespace {
 
+// A running session's new samples go to the store this often. Half a second, so that with the
+// writer's own delay a crash still loses at most the last second (the crash test shows it).
+constexpr auto kFlushInterval = std::chrono::milliseconds(500);
+
 std::int64_t unix_ms() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
       .count();
@@ -230,7 +234,7 @@ void SessionManager::start(LabSession& s) {
   s.t0_ = now;
   s.viewer_seen_ = now;
   s.next_frame_ = now;
-  s.next_flush_ = now + std::chrono::seconds(1);
+  s.next_flush_ = now + kFlushInterval;
   s.last_action_ = now;
   add_event(s, {{"event", "started"}, {"sample", 0}});
 }
@@ -384,7 +388,7 @@ void SessionManager::advance(LabSession& s, clock_type::time_point now) {
   if (now >= s.next_frame_) send_frame(s, now);
   if (now >= s.next_flush_) {
     flush(s);
-    s.next_flush_ = now + std::chrono::seconds(1);
+    s.next_flush_ = now + kFlushInterval;
   }
 }
 
@@ -563,7 +567,7 @@ bool SessionManager::step_external(LabSession& s) {
   if (now >= s.next_frame_) send_frame(s, now);
   if (now >= s.next_flush_) {
     flush(s);
-    s.next_flush_ = now + std::chrono::seconds(1);
+    s.next_flush_ = now + kFlushInterval;
   }
   return true;
 }
@@ -600,24 +604,37 @@ void SessionManager::drain_store() {
 
 void SessionManager::writer_loop() {
   name_this_thread("mlab-writer");
-  // The writer has a second of slack per session (flushes are a second apart), the loops and the
-  // network threads have a millisecond: on a busy machine the writer yields to them.
-  setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), options_.writer_nice);
+  // The writer has half a second of slack (flushes are half a second apart, a crash may lose
+  // at most a second), the loops and the network threads have a millisecond: writer_nice > 0
+  // makes it yield to them on a busy machine, at the price of falling behind sooner when other
+  // programs load it (docs/server.md).
+  if (options_.writer_nice > 0) setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), options_.writer_nice);
+  // Everything queued goes to the store in one transaction (Store::write_batch): a round of
+  // flushes of 500 sessions is one commit, not a thousand.
+  constexpr size_t kMaxBatch = 1024;
+  std::vector<Store::WriteJob> batch;
   std::unique_lock lock(queue_mutex_);
   for (;;) {
     queue_cv_.wait(lock, [&] { return writer_stop_ || !queue_.empty(); });
     if (queue_.empty() && writer_stop_) return;
-    auto job = std::move(queue_.front());
-    queue_.pop_front();
-    --metrics_.store_queue;
+    batch.clear();
+    while (!queue_.empty() && batch.size() < kMaxBatch) {
+      batch.push_back(std::move(queue_.front()));
+      queue_.pop_front();
+      --metrics_.store_queue;
+    }
     writer_busy_ = true;
     lock.unlock();
     try {
-      job(store_);
+      store_.write_batch(batch, [&](size_t, const std::exception& e) {
+        ++metrics_.store_errors;
+        std::fprintf(stderr, "maglev-lab: storage error: %s\n", e.what());
+      });
     } catch (const std::exception& e) {
-      ++metrics_.store_errors;
+      metrics_.store_errors += static_cast<long>(batch.size());
       std::fprintf(stderr, "maglev-lab: storage error: %s\n", e.what());
     }
+    batch.clear();   // the jobs' chunks are freed here, not under the queue's lock
     lock.lock();
     writer_busy_ = false;
     if (queue_.empty()) drained_cv_.notify_all();

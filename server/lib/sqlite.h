@@ -122,6 +122,9 @@ class Transaction {
   enum class Kind { deferred, immediate };
   // BEGIN DEFERRED (readers: the snapshot starts at the first read) or BEGIN IMMEDIATE
   // (writers: takes the write lock at once, so a busy database fails here, not mid-way).
+  // Inside a transaction already open on the connection (Store::write_batch) it is a
+  // SAVEPOINT instead: its commit releases it into the outer transaction, and its rollback
+  // undoes only its own statements.
   explicit Transaction(Database& db, Kind kind = Kind::immediate);
   // Rolls back unless committed.
   ~Transaction();
@@ -132,6 +135,7 @@ class Transaction {
  private:
   Database& db_;
   bool open_ = false;
+  bool nested_ = false;
 };
 
 // The SQL of SqliteStore::list_runs, exposed for tests (EXPLAIN QUERY PLAN). Only fixed text
@@ -148,7 +152,7 @@ ListRunsSql list_runs_sql(const RunQuery& query);
 
 // The course part of the store (sqlite_course_store.cpp) on the store's two connections, each
 // used under its mutex (the same connection and mutex twice for ":memory:").
-std::unique_ptr<CourseStore> make_course_store(std::mutex& write_mutex, Database& writer,
-                                               std::mutex& read_mutex, Database& reader);
+std::unique_ptr<CourseStore> make_course_store(std::recursive_mutex& write_mutex, Database& writer,
+                                               std::recursive_mutex& read_mutex, Database& reader);
 
 }  // namespace maglev::server::sqlite

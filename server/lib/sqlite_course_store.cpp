@@ -132,7 +132,7 @@ constexpr const char* job_select =
 
 class SqliteCourseStore final : public CourseStore {
  public:
-  SqliteCourseStore(std::mutex& wm, Database& w, std::mutex& rm, Database& r) : wm_(wm), w_(w), rm_(rm), r_(r) {}
+  SqliteCourseStore(std::recursive_mutex& wm, Database& w, std::recursive_mutex& rm, Database& r) : wm_(wm), w_(w), rm_(rm), r_(r) {}
 
   // -- courses ---------------------------------------------------------------------------------
 
@@ -654,15 +654,15 @@ class SqliteCourseStore final : public CourseStore {
     return j;
   }
 
-  std::mutex& wm_;
+  std::recursive_mutex& wm_;
   Database& w_;
-  std::mutex& rm_;
+  std::recursive_mutex& rm_;
   Database& r_;
 };
 
 }  // namespace
 
-std::unique_ptr<CourseStore> make_course_store(std::mutex& write_mutex, Database& writer, std::mutex& read_mutex,
+std::unique_ptr<CourseStore> make_course_store(std::recursive_mutex& write_mutex, Database& writer, std::recursive_mutex& read_mutex,
                                                Database& reader) {
   return std::make_unique<SqliteCourseStore>(write_mutex, writer, read_mutex, reader);
 }

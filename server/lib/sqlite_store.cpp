@@ -210,18 +210,25 @@ int Database::changes() const { return sqlite3_changes(db_); }
 int Database::extended_errcode() const { return sqlite3_extended_errcode(db_); }
 
 Transaction::Transaction(Database& db, Kind kind) : db_(db) {
-  db_.cached(kind == Kind::immediate ? "BEGIN IMMEDIATE" : "BEGIN DEFERRED")->run();
+  nested_ = sqlite3_get_autocommit(db_.get()) == 0;
+  if (nested_) db_.cached("SAVEPOINT nested")->run();
+  else db_.cached(kind == Kind::immediate ? "BEGIN IMMEDIATE" : "BEGIN DEFERRED")->run();
   open_ = true;
 }
 
 Transaction::~Transaction() {
   // An error may already have rolled the transaction back (SQLITE_FULL, SQLITE_IOERR, ...).
-  if (open_ && sqlite3_get_autocommit(db_.get()) == 0)
+  if (!open_ || sqlite3_get_autocommit(db_.get()) != 0) return;
+  if (nested_) {
+    sqlite3_exec(db_.get(), "ROLLBACK TO nested", nullptr, nullptr, nullptr);
+    sqlite3_exec(db_.get(), "RELEASE nested", nullptr, nullptr, nullptr);
+  } else {
     sqlite3_exec(db_.get(), "ROLLBACK", nullptr, nullptr, nullptr);
+  }
 }
 
 void Transaction::commit() {
-  db_.cached("COMMIT")->run();
+  db_.cached(nested_ ? "RELEASE nested" : "COMMIT")->run();
   open_ = false;
 }
 
@@ -356,7 +363,7 @@ std::string in_quotes(std::string_view text) {
 
 struct Connection {
   explicit Connection(const std::string& path, int flags) : db(path, flags) {}
-  std::mutex mutex;
+  std::recursive_mutex mutex;   // recursive: write_batch holds it while its jobs take it again
   Database db;
 };
 
@@ -608,6 +615,48 @@ class SqliteStore final : public Store {
       std::lock_guard lock(writer_->mutex);
       writer_->db.cached("DELETE FROM tokens WHERE hash = ?")->bind(1, token_hash).run();
     });
+  }
+
+  void write_batch(std::span<const WriteJob> jobs,
+                   const std::function<void(size_t, const std::exception&)>& on_error) override {
+    if (jobs.empty()) return;
+    std::lock_guard lock(writer_->mutex);
+    Database& db = writer_->db;
+    std::vector<std::pair<size_t, StoreError>> errors;
+    bool committed = false;
+    try {
+      Transaction tx(db);
+      size_t i = 0;
+      for (; i < jobs.size(); ++i) {
+        db.cached("SAVEPOINT job")->run();
+        try {
+          jobs[i](*this);
+          db.cached("RELEASE job")->run();
+        } catch (const std::exception& e) {
+          if (sqlite3_get_autocommit(db.get()) != 0) break;   // the whole transaction is gone
+          sqlite3_exec(db.get(), "ROLLBACK TO job", nullptr, nullptr, nullptr);
+          sqlite3_exec(db.get(), "RELEASE job", nullptr, nullptr, nullptr);
+          errors.emplace_back(i, StoreError(e.what()));
+        }
+      }
+      if (i == jobs.size()) {
+        tx.commit();
+        committed = true;
+      }
+    } catch (const std::exception&) {
+      // BEGIN, a savepoint or COMMIT failed: nothing of the batch stands; run it job by job
+    }
+    if (committed) {
+      for (const auto& [i, e] : errors) on_error(i, e);
+      return;
+    }
+    for (size_t i = 0; i < jobs.size(); ++i) {
+      try {
+        jobs[i](*this);
+      } catch (const std::exception& e) {
+        on_error(i, e);
+      }
+    }
   }
 
   int purge_expired_tokens(std::int64_t now_ms) override {

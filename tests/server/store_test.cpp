@@ -446,6 +446,55 @@ TEST(StoreRuns, ChunksAreCheckedAndRunsValidated) {
             std::string::npos);
 }
 
+// The writer's flush round: one transaction for all jobs, each job undone alone when it fails.
+TEST(StoreBatch, OneTransactionWithEachJobIsolated) {
+  TempDir dir;
+  const auto file = dir / "lab.db";
+  auto store = open_sqlite_store(file, migrations_dir());
+  const auto ada = store->create_user("ada", Role::student, "h", 0);
+  const auto a = store->create_run(run_start(ada, "a", 0, 3));
+  const auto b = store->create_run(run_start(ada, "b", 0, 3));
+  const auto c = store->create_run(run_start(ada, "c", 0, 3));
+  auto other = raw(file);   // another connection sees only what is committed
+  auto chunks_seen = [&](std::int64_t run) {
+    auto q = other.prepare("SELECT count(*) FROM trace_chunks WHERE run_id = ?");
+    q.bind(1, run);
+    q.step();
+    return q.int64(0);
+  };
+  std::int64_t seen_inside = -1;
+  std::vector<Store::WriteJob> jobs = {
+      [&](Store& st) { st.append_trace_chunk(a, make_chunk(0, 10, 3)); },
+      [&](Store& st) { st.append_trace_chunk(a, make_chunk(50, 10, 3)); },   // a gap: refused
+      [&](Store& st) { st.append_trace_chunk(a, make_chunk(10, 10, 3)); },
+      [&](Store& st) { st.update_progress(a, 20, 1); },
+      [&](Store& st) {   // writes, then fails: its write is undone with it
+        st.append_trace_chunk(b, make_chunk(0, 10, 3));
+        throw std::runtime_error("job failed after writing");
+      },
+      [&](Store& st) {
+        seen_inside = chunks_seen(a);
+        st.finish_run(c, finish_with("stopped", json::object()));
+      },
+  };
+  std::vector<std::pair<size_t, std::string>> errors;
+  store->write_batch(jobs, [&](size_t i, const std::exception& e) { errors.emplace_back(i, e.what()); });
+  EXPECT_EQ(seen_inside, 0) << "the batch's writes were visible before its end: not one transaction";
+  ASSERT_EQ(errors.size(), 2u);
+  EXPECT_EQ(errors[0].first, 1u);
+  EXPECT_NE(errors[0].second.find("the stored trace ends at 10"), std::string::npos) << errors[0].second;
+  EXPECT_EQ(errors[1].first, 4u);
+  EXPECT_EQ(errors[1].second, "job failed after writing");
+  EXPECT_EQ(chunks_seen(a), 2);
+  EXPECT_EQ(chunks_seen(b), 0);
+  EXPECT_EQ(store->get_run(a)->summary.samples_done, 20);
+  EXPECT_EQ(store->get_run(c)->summary.outcome, "stopped");
+  // The store still works outside a batch (no transaction or savepoint left open).
+  store->append_trace_chunk(b, make_chunk(0, 5, 3));
+  EXPECT_EQ(chunks_seen(b), 1);
+  store->write_batch({}, [](size_t, const std::exception&) { ADD_FAILURE(); });
+}
+
 // Users ada, bob, cy; 30 runs, started one second apart, presets/outcomes/metrics varied.
 struct Fixture {
   std::unique_ptr<Store> store = memory_store();

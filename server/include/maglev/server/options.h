@@ -23,7 +23,7 @@ struct ServerOptions {
   int threads = 2;                         // network (HTTP/WebSocket) threads
   int handler_threads = 2;                 // threads answering HTTP requests (hashing, SQLite, replays)
   int scheduler_threads = 1;               // real-time session loops
-  int writer_nice = 10;                    // nice value of the storage writer thread
+  int writer_nice = 0;                     // nice value of the storage writer thread
   std::int64_t max_body_bytes = 1 << 20;   // 1 MiB
   std::int64_t max_ws_message_bytes = 64 * 1024;
   int max_sessions_per_user = 4;

@@ -12,8 +12,9 @@
 // the frame that holds their sample. A viewer's send queue is bounded: when it is full the frame
 // is dropped for that viewer only and counted; the session never waits for a viewer.
 //
-// Storage. Samples are flushed to the Store at least once per second through one writer thread
-// (never a network thread), so a crash loses at most the last second of a run.
+// Storage. Samples are flushed to the Store every half second through one writer thread
+// (never a network thread), which commits everything queued in one transaction
+// (Store::write_batch), so a crash loses at most the last second of a run.
 #pragma once
 
 #include "maglev/server/live_run.h"

@@ -10,9 +10,12 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
+#include <exception>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -142,6 +145,15 @@ class Store {
   virtual void delete_token(const std::string& token_hash) = 0;
   // Deletes the tokens expired at now_ms (find_token ignores them already); returns how many.
   virtual int purge_expired_tokens(std::int64_t now_ms) = 0;
+
+  // Runs the jobs (calls of this store's write methods) in one write transaction, so that a
+  // round of flushes costs one commit instead of one or two per session. Each job is its own
+  // savepoint: one that throws is undone alone and reported through on_error(index, error);
+  // the others stand. If the database drops the whole transaction (disk full, I/O error), the
+  // jobs run again one by one in their own transactions, and only that pass is reported.
+  using WriteJob = std::function<void(Store&)>;
+  virtual void write_batch(std::span<const WriteJob> jobs,
+                           const std::function<void(size_t, const std::exception&)>& on_error) = 0;
 
   // runs. Chunks, changes, progress and the finish are accepted only while the run is
   // "running"; chunk n+1 must start where chunk n ended (StoreError otherwise).
