@@ -6,6 +6,8 @@ file(GLOB MAGLEV_RIG_EMULATOR_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_D
 list(REMOVE_ITEM MAGLEV_RIG_EMULATOR_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 add_library(maglev_rig_emulator_lib STATIC ${MAGLEV_RIG_EMULATOR_SOURCES})
 target_include_directories(maglev_rig_emulator_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+# header-only maglev/rig/termios_speed.h, shared with the rig link
+target_include_directories(maglev_rig_emulator_lib PRIVATE ${PROJECT_SOURCE_DIR}/hardware/rig/include)
 target_link_libraries(maglev_rig_emulator_lib PUBLIC maglev_sim maglev_rig_protocol Threads::Threads
                       PRIVATE maglev_warnings)
 

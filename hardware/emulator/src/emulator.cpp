@@ -3,6 +3,7 @@
 #include "maglev/rig/emulator.h"
 
 #include "maglev/config/experiment.h"
+#include "maglev/rig/termios_speed.h"
 #include "maglev/sim/simulated_rig.h"
 
 #include <algorithm>
@@ -53,24 +54,6 @@ void copy_fixed(char* dst, const std::string& s, std::size_t cap) {
   std::memcpy(dst, s.data(), std::min(s.size(), cap));
 }
 
-speed_t speed_of(unsigned baud) {
-  switch (baud) {
-    case 9600: return B9600;
-    case 19200: return B19200;
-    case 38400: return B38400;
-    case 57600: return B57600;
-    case 115200: return B115200;
-    case 230400: return B230400;
-    case 460800: return B460800;
-    case 500000: return B500000;
-    case 576000: return B576000;
-    case 921600: return B921600;
-    case 1000000: return B1000000;
-    case 2000000: return B2000000;
-    case 3000000: return B3000000;
-    default: return 0;
-  }
-}
 
 std::string sys_error(const std::string& call) { return call + " failed: " + std::strerror(errno); }
 
@@ -548,7 +531,7 @@ Emulator::Emulator(EmulatorOptions options) : impl_(std::make_unique<Impl>()) {
   termios tio{};
   if (::tcgetattr(m.fd, &tio) == 0) {
     ::cfmakeraw(&tio);
-    const speed_t sp = speed_of(o.baud);
+    const speed_t sp = termios_speed(o.baud);
     if (sp == 0) {
       ::close(m.fd);
       throw std::invalid_argument("--baud: unsupported rate " + std::to_string(o.baud));

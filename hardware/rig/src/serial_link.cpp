@@ -1,5 +1,6 @@
 // The serial transport (serial_link.h).
 #include "maglev/rig/serial_link.h"
+#include "maglev/rig/termios_speed.h"
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/post.hpp>
@@ -30,24 +31,6 @@ namespace asio = boost::asio;
 namespace {
 constexpr std::size_t kQueueCapacity = 4096;
 
-speed_t speed_of(unsigned baud) {
-  switch (baud) {
-    case 9600: return B9600;
-    case 19200: return B19200;
-    case 38400: return B38400;
-    case 57600: return B57600;
-    case 115200: return B115200;
-    case 230400: return B230400;
-    case 460800: return B460800;
-    case 500000: return B500000;
-    case 576000: return B576000;
-    case 921600: return B921600;
-    case 1000000: return B1000000;
-    case 2000000: return B2000000;
-    case 3000000: return B3000000;
-    default: return 0;
-  }
-}
 
 }  // namespace
 
@@ -148,7 +131,7 @@ SerialLink::SerialLink(const std::string& device, unsigned baud) : impl_(std::ma
   Impl& m = *impl_;
   m.device = device;
   rig_decoder_init(&m.decoder);
-  const speed_t speed = speed_of(baud);
+  const speed_t speed = termios_speed(baud);
   if (speed == 0) throw LinkError("cannot open serial device " + device + ": unsupported baud rate " + std::to_string(baud));
   boost::system::error_code ec;
   m.port.open(device, ec);
