@@ -42,6 +42,9 @@ add_subdirectory(hardware)
 add_subdirectory(grading)
 add_subdirectory(server)
 
+# The tests' and benchmarks' paths to the source tree and the built programs (tests/support).
+add_subdirectory(tests/support)
+
 option(MAGLEV_BENCH "Build the benchmarks of bench/" ON)
 if(MAGLEV_BENCH)
   add_subdirectory(bench)

@@ -12,6 +12,7 @@
 // ends the run with a RigFault, which the benchmark reports with the samples done so far.)
 // (--no-realtime: the emulator's and the driver's threads at the normal policy; the link's
 // reader thread still asks for SCHED_FIFO)
+#include "test_paths.h"
 #include "maglev/config/experiment.h"
 #include "maglev/control/loop.h"
 #include "maglev/rig/emulator.h"

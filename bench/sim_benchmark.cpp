@@ -2,6 +2,7 @@
 // it): nanoseconds per sample (plant + controller + trace) and the multiple of real time.
 // Also the integrator alternatives the simulated rig was chosen from, and the plain integration
 // its speed-ups are measured against (BENCHMARKS.md).
+#include "test_paths.h"
 #include "maglev/sim/batch.h"
 
 #include <benchmark/benchmark.h>

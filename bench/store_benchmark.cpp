@@ -8,6 +8,7 @@
 // The 100,000-run database is populated once through the Store (create_run + finish_run with
 // metrics, so that metric sorts have values) and cached in /tmp keyed by the schema version:
 // /tmp/maglev-store-bench-v<schema>-100000.sqlite (delete it to populate again).
+#include "test_paths.h"
 #include "maglev/server/store.h"
 
 #include <benchmark/benchmark.h>

@@ -19,6 +19,7 @@ BUILD_PACKAGES=(
   libboost1.81-dev libboost-system1.81-dev   # Beast and Asio: the HTTP/WebSocket server
   libsqlite3-dev                     # runs, users and tokens (SQLite C API)
   libsodium-dev                      # argon2id password hashes, random tokens
+  ccache                             # ./lab: compiled objects shared between trees and clones
 )
 
 # What the release binary links dynamically besides libc (Boost.Beast/Asio are header-only):

@@ -17,7 +17,11 @@ target_link_libraries(maglev_server PUBLIC maglev_sim maglev_rig maglev_control_
 
 file(GLOB MAGLEV_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_executable(maglev-lab ${MAGLEV_CLI_SOURCES})
-target_compile_definitions(maglev-lab PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}" MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(maglev-lab PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}")
+# `maglev-lab replicate` finds examples/ in the source tree; only its own file gets the path, so
+# that the other objects stay the same in every clone (ccache, see tests/support/test_paths.h).
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/replicate_command.cpp PROPERTIES
+                            COMPILE_DEFINITIONS MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(maglev-lab PRIVATE maglev_server maglev_sim maglev_control_config maglev_warnings)
 
 # The OpenAPI document is compiled in, so the served document is the one the tests check.

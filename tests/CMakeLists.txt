@@ -24,15 +24,12 @@ add_subdirectory(cli)
 file(GLOB SIM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cpp)
 add_executable(sim_tests ${SIM_TEST_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/control/alloc_counter.cpp)
 target_include_directories(sim_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/control)
-target_compile_definitions(sim_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(sim_tests PRIVATE maglev_sim GTest::gtest_main maglev_warnings)
+target_link_libraries(sim_tests PRIVATE maglev_sim maglev_test_paths GTest::gtest_main maglev_warnings)
 gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60)
 
 file(GLOB SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*.cpp)
 add_executable(server_tests ${SERVER_TEST_SOURCES})
-target_compile_definitions(server_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                           MAGLEV_LAB_BIN="$<TARGET_FILE:maglev-lab>" MAGLEV_VERSION_FOR_TESTS="${MAGLEV_VERSION}")
-target_link_libraries(server_tests PRIVATE maglev_server GTest::gtest_main maglev_warnings)
+target_link_libraries(server_tests PRIVATE maglev_server maglev_test_paths GTest::gtest_main maglev_warnings)
 add_dependencies(server_tests maglev-lab)
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")
 
@@ -43,10 +40,8 @@ gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "M
 file(GLOB RIG_SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/rig/*.cpp)
 add_executable(rig_server_tests ${RIG_SERVER_TEST_SOURCES})
 target_include_directories(rig_server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/server)
-target_compile_definitions(rig_server_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                           MAGLEV_LAB_BIN="$<TARGET_FILE:maglev-lab>"
-                           MAGLEV_RIG_EMULATOR_BIN="$<TARGET_FILE:maglev-rig-emulator>")
-target_link_libraries(rig_server_tests PRIVATE maglev_server maglev_rig_emulator_lib GTest::gtest_main maglev_warnings)
+target_link_libraries(rig_server_tests PRIVATE maglev_server maglev_rig_emulator_lib maglev_test_paths GTest::gtest_main
+                      maglev_warnings)
 add_dependencies(rig_server_tests maglev-lab maglev-rig-emulator)
 gtest_discover_tests(rig_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE
                      ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")

@@ -1,4 +1,5 @@
 // `maglev-lab design` run as a user runs it: on the documented examples and on bad input.
+#include "test_paths.h"
 #include <nlohmann/json.hpp>
 
 #include <gtest/gtest.h>

@@ -1,7 +1,5 @@
 # The grading engine (grading/): rubrics with known outcomes, refusals, the student view, batches.
 file(GLOB GRADING_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(grading_tests ${GRADING_TEST_SOURCES})
-target_compile_definitions(grading_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                           MAGLEV_VERSION_FOR_TESTS="${MAGLEV_VERSION}")
-target_link_libraries(grading_tests PRIVATE maglev_grading GTest::gtest_main maglev_warnings)
+target_link_libraries(grading_tests PRIVATE maglev_grading maglev_test_paths GTest::gtest_main maglev_warnings)
 gtest_discover_tests(grading_tests DISCOVERY_TIMEOUT 60)

@@ -1,5 +1,6 @@
 // The grading engine: rubrics whose outcome is known from PLANTS.md (tests/sim checks the runs
 // themselves), refusals naming the field, the student view, and batches across threads.
+#include "test_paths.h"
 #include "maglev/grading/batch.h"
 
 #include <gtest/gtest.h>

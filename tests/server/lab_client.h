@@ -2,6 +2,7 @@
 // viewer (Boost.Beast), and a LabServer run on its own thread.
 #pragma once
 
+#include "test_paths.h"
 #include "maglev/server/server.h"
 
 #include <boost/asio/connect.hpp>
@@ -30,7 +31,7 @@ using nlohmann::json;
 
 inline std::string migrations_dir() {
   if (const char* m = std::getenv("MAGLEV_MIGRATIONS")) return m;
-  return MAGLEV_SOURCE_DIR "/migrations";
+  return std::string(MAGLEV_SOURCE_DIR) + "/migrations";
 }
 
 struct Reply {

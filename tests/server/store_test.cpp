@@ -2,6 +2,7 @@
 // versions, users, tokens, the run lifecycle with bit-exact traces, list_runs (filters, sorts,
 // paging, query plans), SQL metacharacters, crash recovery, cascading deletes, online backup
 // under concurrent writes and the integrity check. ":memory:" and temporary files.
+#include "test_paths.h"
 #include "maglev/server/store.h"
 
 #include "../../server/lib/sqlite.h"  // white box: list_runs_sql and raw connections

@@ -1,6 +1,7 @@
 // The identification experiments (docs/identification.md): each one runs on a simulated rig
 // whose true parameters are set away from the nominal ones, and must recover them from what
 // the rig measures. The tolerances are stated beside each check, with why.
+#include "test_paths.h"
 #include "maglev/sim/identification.h"
 
 #include "maglev/config/experiment.h"

@@ -1,6 +1,7 @@
 // Helpers for the simulated-rig tests: run an example document as `maglev-lab simulate` does.
 #pragma once
 
+#include "test_paths.h"
 #include "maglev/config/experiment.h"
 #include "maglev/control/loop.h"
 #include "maglev/sim/simulated_rig.h"

@@ -3,9 +3,8 @@
 # defined in hardware/protocol/CMakeLists.txt where C is enabled), in one executable.
 # Test names start with "rig_protocol.".
 add_executable(rig_protocol_tests rig_protocol_test.cpp firmware_logic_test.cpp)
-target_compile_definitions(rig_protocol_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(rig_protocol_tests PRIVATE maglev_rig_logic_host maglev_rig_protocol GTest::gtest_main
-                      maglev_warnings)
+target_link_libraries(rig_protocol_tests PRIVATE maglev_rig_logic_host maglev_rig_protocol maglev_test_paths
+                      GTest::gtest_main maglev_warnings)
 gtest_discover_tests(rig_protocol_tests TEST_PREFIX "rig_protocol." DISCOVERY_TIMEOUT 60)
 
 # The decoder fuzzer (built by hardware/fuzz with clang when available, release tree only):

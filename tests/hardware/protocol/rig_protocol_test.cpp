@@ -1,6 +1,7 @@
 // The rig wire codec (hardware/protocol/rig_protocol.c): layouts byte by byte, CRC, COBS,
 // every rejection path with its counter, resynchronization, and the worked example of
 // docs/rig-protocol.md (read from the document itself, so the two cannot drift apart).
+#include "test_paths.h"
 #include "rig_protocol.h"
 
 #include <gtest/gtest.h>

@@ -3,9 +3,7 @@
 # child process), fault handling. Test names start with "rig.".
 file(GLOB RIG_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(rig_tests ${RIG_TEST_SOURCES})
-target_compile_definitions(rig_tests PRIVATE MAGLEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                           MAGLEV_RIG_EMULATOR_BIN="$<TARGET_FILE:maglev-rig-emulator>")
-target_link_libraries(rig_tests PRIVATE maglev_rig maglev_rig_emulator_lib maglev_sim GTest::gtest_main
+target_link_libraries(rig_tests PRIVATE maglev_rig maglev_rig_emulator_lib maglev_sim maglev_test_paths GTest::gtest_main
                       maglev_warnings)
 add_dependencies(rig_tests maglev-rig-emulator)
 # The timing tests run the emulator in real time: one at a time, so that they do not load each

@@ -2,6 +2,7 @@
 // rig (link + handshake + plant), the cauca PD document.
 #pragma once
 
+#include "test_paths.h"
 #include "maglev/config/experiment.h"
 #include "maglev/rig/emulator.h"
 #include "maglev/rig/rig_plant.h"
