@@ -139,6 +139,12 @@ void Trace::release() noexcept {
   capacity_ = block_size_ = 0;
 }
 
+void Trace::release_storage() noexcept {
+  release();
+  rows_ = 0;
+  std::vector<std::uint8_t>().swap(saturated_);
+}
+
 void Trace::grow(size_t capacity) {
   const size_t n = names_.size();
   if (n == 0 || capacity <= capacity_) return;
@@ -239,8 +245,14 @@ Loop::Loop(Plant& plant, Controller& controller, const Reference& reference, dou
   row_.assign(trace_.columns(), 0.0);
 }
 
-void Loop::start() {
+void Loop::reserve() {
+  if (reserved_) return;
   trace_.reserve(static_cast<size_t>(samples_));
+  reserved_ = true;
+}
+
+void Loop::start() {
+  reserve();
   controller_->reset();
   meas_ = plant_.start();
   k_ = 0;
@@ -254,19 +266,21 @@ bool Loop::step() {
   const double r = reference_->value(t);
   const auto x = plant_.true_state();
   const Command c = controller_->step(meas_, r);
+  bool plant_limited = false;
+  const double u = plant_.limit_command(c.value, &plant_limited);
 
   size_t j = 0;
   row_[j++] = t;
   row_[j++] = r;
   row_[j++] = (!x.empty() && plant_.gap_index() >= 0) ? x[static_cast<size_t>(plant_.gap_index())] : meas_.gap_m;
   row_[j++] = meas_.gap_m;
-  row_[j++] = c.value;
-  row_[j++] = c.saturated() ? 1.0 : 0.0;
+  row_[j++] = u;
+  row_[j++] = (c.saturated() || plant_limited) ? 1.0 : 0.0;
   for (int s : state_cols_) row_[j++] = x.empty() ? kNaN : x[static_cast<size_t>(s)];
   for (double e : controller_->estimates()) row_[j++] = e;
   trace_.append(row_);
 
-  meas_ = plant_.apply(c.value);
+  meas_ = plant_.apply(u);
   ++k_;
   return true;
 }

@@ -7,6 +7,7 @@
 #include "json_reader.h"   // control/config/src: the experiment parser's strict reader
 
 #include "maglev/config/controller_schema.h"
+#include "maglev/config/json_text.h"
 #include "maglev/sim/simulated_rig.h"
 
 #include <algorithm>
@@ -55,7 +56,9 @@ const std::vector<std::string>& piecewise_constant_references() {
 }  // namespace
 
 GradingError::GradingError(Kind kind, std::vector<ConfigIssue> issues)
-    : std::runtime_error(summary(kind, issues)), kind_(kind), issues_(std::move(issues)) {}
+    : std::runtime_error(""), kind_(kind), issues_(config::bounded_issues(std::move(issues))) {
+  static_cast<std::runtime_error&>(*this) = std::runtime_error(summary(kind, issues_));
+}
 
 // The same shape as a refused experiment document's answer, with this error's summary.
 json GradingError::to_json() const {

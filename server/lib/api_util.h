@@ -4,6 +4,8 @@
 
 #include "maglev/server/api.h"
 
+#include "maglev/config/json_text.h"
+
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
@@ -31,12 +33,19 @@ inline std::int64_t unix_ms() {
       .count();
 }
 
-// An error a request caused: status, message, and optional issues ({path, value, message}).
+// An error a request caused: status, message, and optional issues ({path, value, message});
+// retry_after_s > 0 adds a Retry-After header (429, 503).
 struct HttpError {
   http::status status;
   std::string message;
   json issues = nullptr;
+  int retry_after_s = 0;
 };
+
+// A value of the request quoted in a message: at most a short, printable prefix of it.
+inline std::string echoed(std::string_view value, std::size_t max_bytes = 40) {
+  return "'" + config::excerpt(value, max_bytes) + "'";
+}
 
 inline Response make_response(const Request& req, http::status status, std::string body, const char* type) {
   Response res{status, req.version()};
@@ -50,14 +59,24 @@ inline Response make_response(const Request& req, http::status status, std::stri
   return res;
 }
 
+// Every JSON answer is written with safe_dump: a string that is not valid UTF-8 (from a rig's
+// HELLO, say) becomes U+FFFD instead of an exception.
 inline Response json_response(const Request& req, http::status status, const json& body) {
-  return make_response(req, status, body.dump(), "application/json");
+  return make_response(req, status, config::safe_dump(body), "application/json");
 }
 
+// The error answer. The message is cut to 600 bytes and the issues to 50 (each short), so that
+// an answer never echoes more than a short prefix of what it refused.
 inline Response error_response(const Request& req, const HttpError& e) {
-  json body = {{"error", e.message}, {"status", static_cast<int>(e.status)}};
-  if (!e.issues.is_null()) body["issues"] = e.issues;
-  return json_response(req, e.status, body);
+  json body = {{"error", config::excerpt(e.message, 600)}, {"status", static_cast<int>(e.status)}};
+  if (e.issues.is_array()) {
+    json issues = json::array();
+    for (std::size_t i = 0; i < e.issues.size() && i < 51; ++i) issues.push_back(e.issues[i]);
+    body["issues"] = std::move(issues);
+  }
+  auto res = json_response(req, e.status, body);
+  if (e.retry_after_s > 0) res.set(http::field::retry_after, std::to_string(e.retry_after_s));
+  return res;
 }
 
 inline std::vector<std::string> split_path(std::string_view path) {
@@ -100,11 +119,13 @@ inline std::string_view cookie_value(std::string_view header, std::string_view n
   return {};
 }
 
+// The request's body as JSON, read with the limits of config::parse_json_text (nesting depth,
+// UTF-8, numbers in a double's range): 400 naming the problem otherwise.
 inline json parse_body(const Request& req) {
   if (req.body().empty()) throw HttpError{http::status::bad_request, "request body: a JSON object is required"};
   try {
-    return json::parse(req.body());
-  } catch (const json::parse_error& e) {
+    return config::parse_json_text(req.body());
+  } catch (const config::JsonTextError& e) {
     throw HttpError{http::status::bad_request, std::string("request body is not valid JSON: ") + e.what()};
   }
 }
@@ -118,7 +139,8 @@ inline const json& object_with(const json& j, std::initializer_list<const char*>
     if (!ok) {
       std::string list;
       for (const char* a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
-      throw HttpError{http::status::bad_request, what + "." + it.key() + ": unknown field (accepted: " + list + ")"};
+      throw HttpError{http::status::bad_request,
+                      what + "." + config::excerpt(it.key()) + ": unknown field (accepted: " + list + ")"};
     }
   }
   return j;
@@ -166,9 +188,12 @@ inline json run_summary_json(const RunSummary& r) {
           {"metrics", r.metrics}};
 }
 
+// The query's parameters, decoded; each name and value must be valid UTF-8 without control
+// characters, and there may be at most 32 of them (400 otherwise).
 inline std::map<std::string, std::string> parse_query(std::string_view q) {
+  constexpr std::size_t kMaxParameters = 32;
   std::map<std::string, std::string> out;
-  size_t i = 0;
+  size_t i = 0, count = 0;
   while (i < q.size()) {
     size_t j = q.find('&', i);
     if (j == std::string_view::npos) j = q.size();
@@ -177,6 +202,15 @@ inline std::map<std::string, std::string> parse_query(std::string_view q) {
     auto k = url_decode(part.substr(0, eq), true);
     auto v = url_decode(eq == std::string_view::npos ? std::string_view{} : part.substr(eq + 1), true);
     if (!k || !v) throw HttpError{http::status::bad_request, "query string: malformed percent escape"};
+    for (const std::string* text : {&*k, &*v}) {
+      if (!config::valid_utf8(*text))
+        throw HttpError{http::status::bad_request, "query string: " + echoed(*text) + " is not valid UTF-8"};
+      for (char c : *text)
+        if (static_cast<unsigned char>(c) < 0x20 || c == 0x7F)
+          throw HttpError{http::status::bad_request, "query string: " + echoed(*text) + " holds a control character"};
+    }
+    if (++count > kMaxParameters)
+      throw HttpError{http::status::bad_request, "query string: more than " + std::to_string(kMaxParameters) + " parameters"};
     if (!k->empty()) out[*k] = *v;
     i = j + 1;
   }
@@ -198,17 +232,6 @@ inline const char* mime_type(const fs::path& p) {
 
 inline bool can_read_all(const User& u) { return u.role == Role::instructor || u.role == Role::admin; }
 
-// Rebuilds the stored trace of a run as one row-major buffer.
-inline std::vector<unsigned char> stored_rows(Store& store, std::int64_t run_id, std::int64_t* rows) {
-  std::vector<unsigned char> all;
-  *rows = 0;
-  for (auto& c : store.trace_chunks(run_id)) {
-    all.insert(all.end(), c.data.begin(), c.data.end());
-    *rows += c.sample_count;
-  }
-  return all;
-}
-
 }  // namespace api_detail
 
 using namespace api_detail;
@@ -216,10 +239,14 @@ using namespace api_detail;
 struct App::Call {
   const Request& req;
   const RequestContext& ctx;
+  ClientInfo client;                            // who asks (behind trusted proxies)
   std::map<std::string, std::string> params;   // path parameters
   std::map<std::string, std::string> query;
   std::optional<User> user;
   const Route* route = nullptr;
+  bool bearer = false;                          // the request carries an Authorization: Bearer header
+  std::int64_t token_id = 0;                    // the id of the token that signed it in
+  std::string token_kind;                       // "session" (cookie) or "api"
 
   const User& need_user() const {
     if (!user) throw HttpError{http::status::unauthorized, "sign in first: no valid session cookie or Bearer token"};

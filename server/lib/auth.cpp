@@ -3,6 +3,9 @@
 
 #include <sodium.h>
 
+#include <algorithm>
+#include <cmath>
+#include <map>
 #include <stdexcept>
 #include <vector>
 
@@ -81,26 +84,77 @@ std::string check_username_rules(const std::string& username) {
   return "";
 }
 
-bool LoginLimiter::blocked(const std::string& key, std::chrono::steady_clock::time_point now, int limit_factor) {
-  std::lock_guard lock(mutex_);
-  auto it = windows_.find(key);
-  if (it == windows_.end()) return false;
-  if (now - it->second.start >= std::chrono::minutes(1)) {
-    windows_.erase(it);
-    return false;
+void verify_dummy_password(const std::string& password, HashCost cost) {
+  // One hash per cost, made once, of a password nobody knows.
+  static std::mutex mutex;
+  static std::map<HashCost, std::string> hashes;
+  std::string hash;
+  {
+    std::lock_guard lock(mutex);
+    auto& h = hashes[cost];
+    if (h.empty()) h = hash_password(random_password() + random_password(), cost);
+    hash = h;
   }
-  return it->second.count >= limit_ * limit_factor;
+  (void)verify_password(hash, password);
 }
 
-void LoginLimiter::failed(const std::string& key, std::chrono::steady_clock::time_point now) {
+double FailureThrottle::wait_s(const std::string& key, clock::time_point now) {
   std::lock_guard lock(mutex_);
-  if (windows_.size() > 100000) windows_.clear();   // bounded memory under a flood of keys
-  Window& w = windows_[key];
-  if (w.count == 0 || now - w.start >= std::chrono::minutes(1)) {
-    w.start = now;
-    w.count = 0;
+  auto it = entries_.find(key);
+  if (it == entries_.end() || now >= it->second.blocked_until) return 0.0;
+  return std::chrono::duration<double>(it->second.blocked_until - now).count();
+}
+
+void FailureThrottle::failed(const std::string& key, const Policy& policy, clock::time_point now) {
+  std::lock_guard lock(mutex_);
+  if (now >= next_sweep_ || entries_.size() >= max_keys_) sweep(now);
+  Entry& e = entries_[key];
+  if (e.failures > 0 && now >= e.forget_at) e = Entry{};
+  ++e.failures;
+  e.last_failure = now;
+  const auto keep = std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(policy.max_delay_s));
+  e.forget_at = now + keep;
+  const int over = e.failures - policy.free_failures;   // 1 for the first failure past the free ones
+  if (over > 0) {
+    const double delay = over > 40 ? policy.max_delay_s : std::min(policy.max_delay_s, std::ldexp(1.0, over - 1));
+    e.blocked_until = now + std::chrono::duration_cast<clock::duration>(std::chrono::duration<double>(delay));
+    e.forget_at = e.blocked_until + keep;
   }
-  ++w.count;
+}
+
+void FailureThrottle::succeeded(const std::string& key) {
+  std::lock_guard lock(mutex_);
+  entries_.erase(key);
+}
+
+std::size_t FailureThrottle::size() const {
+  std::lock_guard lock(mutex_);
+  return entries_.size();
+}
+
+void FailureThrottle::sweep(clock::time_point now) {
+  next_sweep_ = now + std::chrono::seconds(10);
+  for (auto it = entries_.begin(); it != entries_.end();) {
+    if (now >= it->second.forget_at) it = entries_.erase(it);
+    else ++it;
+  }
+  if (entries_.size() < max_keys_) return;
+  // Still full: drop the tenth of the keys whose last failure is oldest.
+  std::vector<clock::time_point> times;
+  times.reserve(entries_.size());
+  for (const auto& [k, e] : entries_) times.push_back(e.last_failure);
+  const std::size_t cut = std::max<std::size_t>(1, times.size() / 10);
+  std::nth_element(times.begin(), times.begin() + static_cast<std::ptrdiff_t>(cut - 1), times.end());
+  const auto oldest = times[cut - 1];
+  std::size_t dropped = 0;
+  for (auto it = entries_.begin(); it != entries_.end() && dropped < cut;) {
+    if (it->second.last_failure <= oldest) {
+      it = entries_.erase(it);
+      ++dropped;
+    } else {
+      ++it;
+    }
+  }
 }
 
 }  // namespace maglev::server

@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <ctime>
@@ -80,7 +81,7 @@ std::optional<std::optional<std::int64_t>> nullable_int(const json& body, const 
   const json& v = body[key];
   if (v.is_null()) return std::optional<std::int64_t>{};
   if (!v.is_number_integer() || v.get<std::int64_t>() < minimum)
-    throw bad(std::string("body.") + key + " = " + v.dump() + ": must be null or an integer >= " + std::to_string(minimum));
+    throw bad(std::string("body.") + key + " = " + config::short_dump(v) + ": must be null or an integer >= " + std::to_string(minimum));
   return std::optional<std::int64_t>{v.get<std::int64_t>()};
 }
 
@@ -279,10 +280,22 @@ std::optional<Response> App::dispatch_courses(Call& call) {
       throw HttpError{http::status::forbidden, "only students join courses with a code (an instructor enrols students by name)"};
     const json body = object_with(parse_body(req), {"join_code"}, "body");
     std::string code = string_field(body, "join_code", "body");
+    // Join codes are guessable only by trying: wrong ones slow the next tries down (429).
+    const std::string key = "join\n" + std::to_string(u.id);
+    const auto t = std::chrono::steady_clock::now();
+    if (const double wait = join_throttle_.wait_s(key, t); wait > 0) {
+      const int s = std::max(1, static_cast<int>(std::ceil(wait)));
+      throw HttpError{http::status::too_many_requests,
+                      "too many wrong join codes; try again in " + std::to_string(s) + " s", nullptr, s};
+    }
     code.erase(std::remove_if(code.begin(), code.end(), [](char c) { return c == ' ' || c == '-'; }), code.end());
     std::transform(code.begin(), code.end(), code.begin(), [](char c) { return static_cast<char>(std::toupper(static_cast<unsigned char>(c))); });
     auto c = code.empty() || code.size() > 32 ? std::nullopt : courses.find_course_by_join_code(code);
-    if (!c) throw HttpError{http::status::not_found, "no course has the join code '" + code + "'"};
+    if (!c) {
+      join_throttle_.failed(key, {options_.join_code_free_failures, options_.login_max_delay_s}, t);
+      throw HttpError{http::status::not_found, "no course has the join code " + echoed(code, 32)};
+    }
+    join_throttle_.succeeded(key);
     courses.enrol(c->id, u.id, now);
     return ok(course_json(*courses.get_course(c->id), false));
   }
@@ -457,6 +470,11 @@ std::optional<Response> App::dispatch_courses(Call& call) {
                  "' are used");
     };
     if (a.attempt_limit && used >= *a.attempt_limit) throw limit_error();
+    if (const auto pending = courses.count_pending_submissions(u.id); pending >= options_.max_queued_submissions_per_user)
+      throw HttpError{http::status::too_many_requests,
+                      "you have " + std::to_string(pending) + " submissions waiting for grading (max_queued_submissions_per_user = " +
+                          std::to_string(options_.max_queued_submissions_per_user) + "); submit again once they are graded",
+                      nullptr, 10};
     json source, submission;
     if (body.contains("run_id")) {
       if (!body["run_id"].is_number_integer()) throw bad("body.run_id: must be an integer");
@@ -531,8 +549,8 @@ std::optional<Response> App::dispatch_courses(Call& call) {
     const auto [a, c] = teacher_assignment(call.params["id"]);
     std::string format = "moodle";
     for (const auto& [k, val] : call.query) {
-      if (k != "format") throw bad("query " + k + ": unknown parameter (accepted: format)");
-      if (val != "moodle" && val != "canvas") throw bad("query format = '" + val + "': must be moodle or canvas");
+      if (k != "format") throw bad("query " + config::excerpt(k) + ": unknown parameter (accepted: format)");
+      if (val != "moodle" && val != "canvas") throw bad("query format = " + echoed(val) + ": must be moodle or canvas");
       format = val;
     }
     // The best final grade of each enrolled student (an override counts as given).
@@ -590,7 +608,7 @@ std::optional<Response> App::dispatch_courses(Call& call) {
     const json body = object_with(parse_body(req), {"points", "comment"}, "body");
     if (!body.contains("points") || !body["points"].is_number() || !std::isfinite(body["points"].get<double>()) ||
         body["points"].get<double>() < 0 || body["points"].get<double>() > a->max_points)
-      throw bad("body.points" + (body.contains("points") ? " = " + body["points"].dump() : std::string()) +
+      throw bad("body.points" + (body.contains("points") ? " = " + config::short_dump(body["points"]) : std::string()) +
                 ": a number in [0, " + points_text(a->max_points) + "] (the assignment's max_points) is required");
     std::string comment = body.contains("comment") && body["comment"].is_string() ? body["comment"].get<std::string>() : "";
     if (comment.find_first_not_of(" \t\r\n") == std::string::npos)

@@ -1,6 +1,8 @@
 // LiveRun: an experiment with live changes, shared by real-time sessions and replays.
 #include "maglev/server/live_run.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 
 namespace maglev::server {
@@ -12,9 +14,8 @@ LiveRun::LiveRun(const json& document, const config::ParseOptions& options)
   plant_ = sim::make_simulated_rig(experiment_);
   loop_ = std::make_unique<control::Loop>(*plant_, *experiment_.controller, *experiment_.reference,
                                           experiment_.duration_s);
-  loop_->start();
-  reference_json_ = experiment_.document.at("reference");
-  controller_json_ = experiment_.document.at("controller");
+  reference_json_ = accepted_reference_ = experiment_.document.at("reference");
+  controller_json_ = accepted_controller_ = experiment_.document.at("controller");
 }
 
 LiveRun::LiveRun(const json& document, const config::ParseOptions& options,
@@ -23,19 +24,27 @@ LiveRun::LiveRun(const json& document, const config::ParseOptions& options,
   plant_ = make_plant(experiment_);
   loop_ = std::make_unique<control::Loop>(*plant_, *experiment_.controller, *experiment_.reference,
                                           experiment_.duration_s);
-  reference_json_ = experiment_.document.at("reference");
-  controller_json_ = experiment_.document.at("controller");
+  reference_json_ = accepted_reference_ = experiment_.document.at("reference");
+  controller_json_ = accepted_controller_ = experiment_.document.at("controller");
 }
 
 json LiveRun::apply_change(const json& change) {
+  PreparedChange p = prepare_change(change, loop_->samples_done());
+  json recorded = p.recorded;
+  install_change(std::move(p));
+  return recorded;
+}
+
+PreparedChange LiveRun::prepare_change(const json& change, long at_sample) {
   if (!change.is_object() || change.size() != 1 || (!change.contains("reference") && !change.contains("controller")))
-    throw config::ConfigError({{"", change.dump(),
+    throw config::ConfigError({{"", config::short_dump(change),
                                 "a change is {\"reference\": {...}} or {\"controller\": {\"parameters\": {...}}}"}});
+  PreparedChange out;
   if (change.contains("reference")) {
     const json& patch = change["reference"];
     if (!patch.is_object())
-      throw config::ConfigError({{"reference", patch.dump(), "must be a JSON object"}});
-    json merged = reference_json_;
+      throw config::ConfigError({{"reference", config::short_dump(patch), "must be a JSON object"}});
+    json merged = accepted_reference_;
     if (patch.contains("type") && patch["type"] != merged.value("type", json()))
       merged = patch;
     else
@@ -45,37 +54,53 @@ json LiveRun::apply_change(const json& change) {
                                        "reference", "_m");
     const double Ts = loop_->sample_time_s();
     const auto& m = *experiment_.controller_model;
-    if (auto why = config::reference_outside_travel(*ref, static_cast<double>(loop_->samples_done()) * Ts,
+    if (auto why = config::reference_outside_travel(*ref, static_cast<double>(at_sample) * Ts,
                                                     static_cast<double>(loop_->samples_total()) * Ts, Ts,
                                                     m.gap_min_m(), m.gap_max_m()))
-      throw config::ConfigError({{"reference", patch.dump(), *why}});
-    loop_->set_reference(*ref);
-    reference_ = std::move(ref);
-    reference_json_ = expanded;
-    return {{"kind", "reference"}, {"reference", expanded}};
+      throw config::ConfigError({{"reference", config::short_dump(patch), *why}});
+    accepted_reference_ = expanded;
+    out.recorded = {{"kind", "reference"}, {"reference", expanded}};
+    out.reference = std::move(ref);
+    return out;
   }
   const json& patch = change["controller"];
   if (!patch.is_object())
-    throw config::ConfigError({{"controller", patch.dump(), "must be a JSON object"}});
+    throw config::ConfigError({{"controller", config::short_dump(patch), "must be a JSON object"}});
   for (auto it = patch.begin(); it != patch.end(); ++it)
-    if (it.key() != "parameters" && !(it.key() == "type" && it.value() == controller_json_.value("type", json())))
-      throw config::ConfigError({{"controller." + it.key(), it.value().dump(),
+    if (it.key() != "parameters" && !(it.key() == "type" && it.value() == accepted_controller_.value("type", json())))
+      throw config::ConfigError({{"controller." + it.key(), config::short_dump(it.value()),
                                   "a live change may set only controller.parameters (the law stays " +
-                                      controller_json_.value("type", std::string()) + ")"}});
-  json merged = controller_json_;
+                                      accepted_controller_.value("type", std::string()) + ")"}});
+  json merged = accepted_controller_;
   merged.erase("from_paper");
   if (patch.contains("parameters")) merged["parameters"].merge_patch(patch["parameters"]);
   json expanded;
   auto ctl = config::parse_controller(merged, *experiment_.controller_model, experiment_.sample_time_s,
                                       &expanded, "controller");
-  try {
-    loop_->set_controller(*ctl);
-  } catch (const control::ParameterError& e) {
-    throw config::ConfigError({{"controller", patch.dump(), e.what()}});
+  // The checks of Loop::set_controller, made here so that an installed change cannot fail.
+  const auto a = ctl->estimate_names();
+  const auto b = loop_->controller().estimate_names();
+  if (std::abs(ctl->sample_time_s() - loop_->sample_time_s()) > 1e-12 * loop_->sample_time_s())
+    throw config::ConfigError({{"controller", config::short_dump(patch), "the new controller's sample time differs from the loop's"}});
+  if (!std::equal(a.begin(), a.end(), b.begin(), b.end()))
+    throw config::ConfigError({{"controller", config::short_dump(patch), "the new controller records other estimates (a different law)"}});
+  accepted_controller_ = expanded;
+  out.recorded = {{"kind", "controller"}, {"controller", expanded}};
+  out.controller = std::move(ctl);
+  return out;
+}
+
+void LiveRun::install_change(PreparedChange&& change) {
+  if (change.reference) {
+    loop_->set_reference(*change.reference);
+    reference_ = std::move(change.reference);
+    reference_json_ = change.recorded.at("reference");
   }
-  controller_ = std::move(ctl);
-  controller_json_ = expanded;
-  return {{"kind", "controller"}, {"controller", expanded}};
+  if (change.controller) {
+    loop_->set_controller(*change.controller);   // checked by prepare_change: does not throw
+    controller_ = std::move(change.controller);
+    controller_json_ = change.recorded.at("controller");
+  }
 }
 
 std::unique_ptr<LiveRun> replay_run(const json& document, const std::vector<RunChange>& changes, long samples) {
@@ -84,6 +109,7 @@ std::unique_ptr<LiveRun> replay_run(const json& document, const std::vector<RunC
   auto run = std::make_unique<LiveRun>(document, options);
   size_t next = 0;
   auto& loop = run->loop();
+  loop.start();   // as a session starts it: before any change of sample 0
   while (loop.samples_done() < samples) {
     while (next < changes.size() && changes[next].sample <= loop.samples_done()) {
       const json& c = changes[next].change;

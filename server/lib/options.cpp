@@ -1,8 +1,12 @@
 // `maglev-lab serve` options: defaults < config file < environment < command line.
 #include "maglev/server/options.h"
 
+#include "maglev/config/json_text.h"
+#include "maglev/server/client_address.h"
+
 #include <nlohmann/json.hpp>
 
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <functional>
@@ -93,7 +97,24 @@ const std::vector<Field>& fields() {
       INT_FIELD(max_sessions_total, 1, 100000, "live sessions on this server at once"),
       REAL_FIELD(max_session_s, 0.001, 86400.0, "longest experiment duration of a real-time session, s"),
       REAL_FIELD(idle_timeout_s, 1.0, 86400.0, "a created or paused session untouched this long is stopped, s"),
-      INT_FIELD(login_attempts_per_minute, 1, 100000, "failed sign-ins per user name per minute (ten times as many per client address)"),
+      INT_FIELD(login_free_failures, 1, 1000, "failed sign-ins per user name and client address before each further try waits (1 s, doubling; 429 with Retry-After)"),
+      INT_FIELD(login_free_failures_per_address, 1, 1000000, "failed sign-ins per client address (any user name) before each further try waits"),
+      REAL_FIELD(login_max_delay_s, 1.0, 86400.0, "longest wait between sign-in tries after failures, s (failures are forgotten this long after the last)"),
+      INT_FIELD(join_code_free_failures, 1, 1000, "wrong join codes per user before each further try waits (429)"),
+      STR_FIELD(trusted_proxies, "comma-separated addresses or CIDR blocks of reverse proxies whose X-Forwarded-For and X-Forwarded-Proto are believed (empty: none)"),
+      STR_FIELD(frame_ancestors, "CSP frame-ancestors of every page: who may show the lab in a frame ('none': nobody)"),
+      INT_FIELD(max_connections, 16, 1000000, "TCP connections (HTTP and WebSocket) open at once; one more is closed at once"),
+      INT_FIELD(max_header_bytes, 1024, 1 << 20, "largest request line and headers accepted, bytes (431 beyond)"),
+      INT_FIELD(max_target_bytes, 256, 1 << 20, "longest request target (path and query) accepted, bytes (414 beyond)"),
+      INT_FIELD(max_api_tokens_per_user, 1, 100000, "live API (Bearer) tokens one user may hold (429 beyond)"),
+      INT_FIELD(max_sign_ins_per_user, 1, 100000, "live browser sign-ins (session cookies) of one user; a new one ends the oldest"),
+      INT_FIELD(max_viewers_per_session, 1, 10000, "WebSocket viewers of one session at once (429 beyond)"),
+      INT_FIELD(max_queued_submissions_per_user, 1, 10000, "submissions of one user waiting for or in grading (429 beyond)"),
+      INT_FIELD(max_samples_per_run, 1000, 1LL << 40, "most samples one run may have: duration_s / sample_time_s (413 beyond)"),
+      INT_FIELD(max_live_trace_bytes, 1 << 20, 1LL << 50, "trace memory of all live sessions together, bytes; a session that would pass it is refused (429)"),
+      INT_FIELD(max_user_storage_bytes, 0, 1LL << 50, "stored bytes (documents and traces) of one user's runs, live ones at their planned size (413 beyond; 0: no quota)"),
+      INT_FIELD(store_queue_high_water_bytes, 1 << 20, 1LL << 40, "storage writer backlog, bytes, above which new sessions are refused (503); live sessions' writes are never refused"),
+      INT_FIELD(max_concurrent_replays, 1, 64, "replays (POST /api/runs/{id}/replay) computed at once; another waits its turn as 429"),
       REAL_FIELD(frame_rate_hz, 1.0, 1000.0, "WebSocket frames per second sent to each viewer"),
       INT_FIELD(ws_queue_frames, 1, 100000, "frames queued for a slow viewer before frames are dropped"),
       INT_FIELD(ws_send_buffer_bytes, 0, 1 << 26, "kernel send buffer of a viewer's socket, bytes (0: the system's)"),
@@ -127,6 +148,24 @@ void check(const ServerOptions& o) {
   if (o.password_cost != "interactive" && o.password_cost != "moderate" && o.password_cost != "minimal")
     throw OptionsError("option password_cost = '" + o.password_cost +
                        "': must be interactive, moderate or minimal");
+  try {
+    TrustedProxies check_proxies(o.trusted_proxies);
+  } catch (const std::invalid_argument& e) {
+    throw OptionsError(std::string("option trusted_proxies: ") + e.what());
+  }
+  // It goes into a header: sources separated by spaces, nothing that could end the header or
+  // the directive.
+  if (o.frame_ancestors.empty())
+    throw OptionsError("option frame_ancestors: must not be empty ('none' lets no site frame the lab)");
+  for (char c : o.frame_ancestors) {
+    const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == ' ' || c == '\'' || c == ':' || c == '/' ||
+                    c == '.' || c == '*' || c == '-' || c == '_';
+    if (!ok)
+      throw OptionsError("option frame_ancestors = '" + o.frame_ancestors +
+                         "': only CSP sources separated by spaces ('self', https://lms.example.edu)");
+  }
+  if (o.max_target_bytes > o.max_header_bytes)
+    throw OptionsError("option max_target_bytes must not exceed max_header_bytes");
 }
 
 }  // namespace
@@ -180,8 +219,10 @@ ServerOptions parse_server_options(const std::vector<std::string>& args,
     if (!in) throw OptionsError("cannot open the config file '" + config_file + "'");
     nlohmann::json j;
     try {
-      j = nlohmann::json::parse(in);
-    } catch (const std::exception& e) {
+      std::stringstream text;
+      text << in.rdbuf();
+      j = config::parse_json_text(text.str());
+    } catch (const config::JsonTextError& e) {
       throw OptionsError("config file '" + config_file + "' is not valid JSON: " + e.what());
     }
     if (!j.is_object()) throw OptionsError("config file '" + config_file + "' must hold a JSON object");

@@ -13,7 +13,7 @@ std::optional<Response> App::dispatch_rigs(Call& call) {
   const User& u = call.need_user();
   if (pat == "/api/rigs")
     return json_response(req, http::status::ok, {{"rigs", rigs_ ? rigs_->list(u) : json::array()}});
-  if (!rigs_) throw HttpError{http::status::not_found, "no physical rig '" + call.params["id"] + "': this server has none"};
+  if (!rigs_) throw HttpError{http::status::not_found, "no physical rig " + echoed(call.params["id"]) + ": this server has none"};
   const std::string& id = call.params["id"];
   const auto m = req.method();
   if (pat == "/api/rigs/{id}") return json_response(req, http::status::ok, rigs_->describe(u, id));

@@ -34,6 +34,7 @@ class LinkedRigPlant final : public control::Plant {
   int gap_index() const override { return plant_.gap_index(); }
   double sample_time_s() const override { return plant_.sample_time_s(); }
   control::Measurement start() override { return plant_.start(); }
+  double limit_command(double command, bool* limited) override { return plant_.limit_command(command, limited); }
   control::Measurement apply(double command) override { return plant_.apply(command); }
   std::span<const double> true_state() const override { return plant_.true_state(); }
   rig::RigPlant& driver() { return plant_; }
@@ -108,7 +109,7 @@ void RigManager::shutdown() {
 RigManager::Rig& RigManager::find(const std::string& id) {
   for (auto& r : rigs_)
     if (r->config.id == id) return *r;
-  throw SessionError(404, "no physical rig '" + id + "' on this server (GET /api/rigs lists them)");
+  throw SessionError(404, "no physical rig '" + config::excerpt(id) + "' on this server (GET /api/rigs lists them)");
 }
 
 void RigManager::sleep_for(std::chrono::milliseconds d) {
@@ -183,8 +184,8 @@ json RigManager::join(const User& user, const std::string& rig_id) {
 void RigManager::release(Rig& r, const RigQueue::Release& why) {
   if (r.session && r.session->owner_id() == why.user_id) {
     auto s = r.session;
-    // stop() takes the session's lock, which the rig thread holds while it waits for a sample:
-    // at most one sample period. The rig thread then sees the end and makes the rig safe.
+    // stop() answers at once: the rig thread ends the session at the rig's next sample and
+    // makes the rig safe.
     try {
       sessions_.stop(*s, "rig slot ended: " + why.reason);
     } catch (const SessionError&) {
@@ -294,7 +295,8 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
             {"rig_latency_p50_s", lat.p50_s},
             {"rig_latency_p99_s", lat.p99_s}};
   };
-  auto s = sessions_.create_external(user, document, false, rig_id, make_plant, extra);
+  auto s = sessions_.create_external(user, document, false, rig_id, make_plant, extra,
+                                     {hello.command_min, hello.command_max});
   r.session = s;
   r.plant = *made;
   r.queue.set_active(true, clock_type::now());

@@ -3,16 +3,21 @@
 
 #include "thread_name.h"
 
+#include "maglev/config/json_text.h"
+
 #include "maglev/server/rig_manager.h"
 
 #include "maglev/server/grading_jobs.h"
 
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/executor_work_guard.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+
+#include <sys/resource.h>
 
 #include <array>
 #include <cstring>
@@ -32,10 +37,14 @@ using tcp = net::ip::tcp;
 namespace {
 
 // ---------------------------------------------------------------- WebSocket session
+// Everything this viewer is sent (frames, events, hello, pongs) goes through one queue bounded by
+// ws_queue_frames: past it a frame is dropped and counted, a text message dropped, a ping left
+// unanswered, so a viewer that does not read can never make the server hold more for it.
 class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebSocketSession> {
  public:
-  WebSocketSession(tcp::socket&& socket, App& app, std::shared_ptr<LabSession> session)
-      : ws_(std::move(socket)), app_(app), session_(std::move(session)) {}
+  WebSocketSession(tcp::socket&& socket, App& app, std::shared_ptr<LabSession> session, std::shared_ptr<void> ticket)
+      : ws_(std::move(socket)), app_(app), session_(std::move(session)), ticket_(std::move(ticket)),
+        limit_(static_cast<std::int64_t>(app.options().ws_queue_frames)) {}
 
   ~WebSocketSession() override = default;
 
@@ -54,17 +63,21 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
     ws_.read_message_max(static_cast<std::uint64_t>(app_.options().max_ws_message_bytes));
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, "maglev-lab"); }));
+    // Registered before the upgrade is answered: the hello says where this viewer's frames
+    // start (next_sample), and every frame from there on is queued for it, even those the
+    // session makes while the 101 is on its way.
+    auto hello = app_.sessions().add_viewer(*session_, weak_from_this());
+    ++queued_;
+    queue_.push_back({std::make_shared<const std::string>(config::safe_dump(hello)), false});
     ws_.async_accept(req, beast::bind_front_handler(&WebSocketSession::on_accept, shared_from_this()));
   }
 
   bool send(std::shared_ptr<const std::string> message, bool binary) override {
     // Called from a scheduler thread: count, queue on our strand, never block.
-    if (binary) {
-      const auto queued = queued_.load();
-      if (queued >= static_cast<std::int64_t>(app_.options().ws_queue_frames)) {
-        ++dropped_;
-        return false;
-      }
+    if (queued_.load() >= limit_) {
+      if (binary) ++dropped_;
+      else ++app_.metrics().ws_messages_dropped;
+      return false;
     }
     ++queued_;
     net::post(ws_.get_executor(), [self = shared_from_this(), message, binary] { self->on_send(message, binary); });
@@ -74,16 +87,21 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
   void finish() override {
     net::post(ws_.get_executor(), [self = shared_from_this()] {
       self->finishing_ = true;
-      if (self->queue_.empty()) self->close();
+      if (self->accepted_ && self->queue_.empty()) self->close();
     });
   }
 
  private:
   void on_accept(beast::error_code ec) {
-    if (ec) return;
-    auto hello = app_.sessions().add_viewer(*session_, weak_from_this());
-    on_send(std::make_shared<const std::string>(hello.dump()), false);
-    ++queued_;
+    if (ec) {
+      closed_ = true;
+      queued_ -= static_cast<std::int64_t>(queue_.size());
+      queue_.clear();
+      return;
+    }
+    accepted_ = true;
+    if (!queue_.empty()) do_write();
+    else if (finishing_) close();
     do_read();
   }
 
@@ -94,10 +112,15 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
   void on_read(beast::error_code ec, std::size_t) {
     if (ec) return;   // closed, timed out or too large: the session goes on without this viewer
     // Viewers only watch; control goes through the REST API. Messages are read and ignored
-    // (a "ping" text is answered) so that the close handshake and keep-alives work.
-    if (ws_.got_text() && beast::buffers_to_string(buffer_.data()) == "ping") {
-      ++queued_;
-      on_send(std::make_shared<const std::string>("{\"type\":\"pong\"}"), false);
+    // (a "ping" text is answered while the queue has room) so that the close handshake and
+    // keep-alives work.
+    if (ws_.got_text() && buffer_.size() == 4 && beast::buffers_to_string(buffer_.data()) == "ping") {
+      if (queued_.load() < limit_) {
+        ++queued_;
+        on_send(std::make_shared<const std::string>("{\"type\":\"pong\"}"), false);
+      } else {
+        ++app_.metrics().ws_messages_dropped;
+      }
     }
     buffer_.consume(buffer_.size());
     do_read();
@@ -117,7 +140,7 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
       message = copy;
     }
     queue_.push_back({std::move(message), binary});
-    if (queue_.size() > 1) return;
+    if (!accepted_ || queue_.size() > 1) return;
     do_write();
   }
 
@@ -153,11 +176,14 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
   websocket::stream<beast::tcp_stream> ws_;
   App& app_;
   std::shared_ptr<LabSession> session_;
+  std::shared_ptr<void> ticket_;   // counts this connection against max_connections
+  const std::int64_t limit_;
   beast::flat_buffer buffer_;
   std::deque<Item> queue_;
   std::atomic<std::int64_t> queued_{0};
   std::atomic<std::int64_t> dropped_{0};
   std::int64_t dropped_reported_ = 0;
+  bool accepted_ = false;
   bool finishing_ = false;
   bool closed_ = false;
 };
@@ -165,11 +191,11 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
 // ---------------------------------------------------------------- HTTP session
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(tcp::socket&& socket, App& app, net::io_context& handlers)
-      : stream_(std::move(socket)), app_(app), handlers_(handlers) {
+  HttpSession(tcp::socket&& socket, App& app, net::io_context& handlers, std::shared_ptr<void> ticket)
+      : stream_(std::move(socket)), app_(app), handlers_(handlers), ticket_(std::move(ticket)) {
     beast::error_code ec;
     auto ep = stream_.socket().remote_endpoint(ec);
-    client_ = ec ? "unknown" : ep.address().to_string();
+    peer_ = ec ? "unknown" : ep.address().to_string();
   }
 
   void run() {
@@ -180,36 +206,59 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void do_read() {
     parser_.emplace();
     parser_->body_limit(static_cast<std::uint64_t>(app_.options().max_body_bytes));
-    parser_->header_limit(16 * 1024);
+    parser_->header_limit(static_cast<std::uint32_t>(app_.options().max_header_bytes));
     stream_.expires_after(std::chrono::seconds(30));
     http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
+  }
+
+  // An answer the network layer makes itself (the request never reached App): closes after.
+  void refuse(http::status status, const std::string& message, const char* label) {
+    Response res{status, 11};
+    res.set(http::field::content_type, "application/json");
+    res.set(http::field::server, "maglev-lab");
+    app_.add_security_headers(res);
+    res.body() = config::safe_dump({{"error", message}, {"status", static_cast<int>(status)}});
+    res.keep_alive(false);
+    res.prepare_payload();
+    app_.metrics().observe_request("other", label, static_cast<int>(status), 0.0);
+    send(std::move(res));
   }
 
   void on_read(beast::error_code ec, std::size_t) {
     if (ec == http::error::end_of_stream) return do_close();
     if (ec == http::error::body_limit) {
-      Request req = parser_->release();
-      Response res{http::status::payload_too_large, req.version()};
-      res.set(http::field::content_type, "application/json");
-      res.body() = "{\"error\":\"request body larger than " + std::to_string(app_.options().max_body_bytes) +
-                   " bytes (max_body_bytes)\",\"status\":413}";
-      res.keep_alive(false);
-      res.prepare_payload();
-      app_.metrics().observe_request(std::string(req.method_string()), "body-limit", 413, 0.0);
-      return send(std::move(res));
+      return refuse(http::status::payload_too_large,
+                    "request body larger than " + std::to_string(app_.options().max_body_bytes) + " bytes (max_body_bytes)",
+                    "body-limit");
     }
-    if (ec) return;   // timeout, reset, malformed HTTP: drop the connection
+    if (ec == http::error::header_limit) {
+      // The request line alone too long: 414; else 431. The parser has the request line once it
+      // has read it whole (then the headers were too long).
+      const auto target_limit = static_cast<std::size_t>(app_.options().max_target_bytes);
+      const bool line_read = !parser_->get().target().empty();
+      if (!line_read || parser_->get().target().size() > target_limit)
+        return refuse(http::status::uri_too_long,
+                      "request line longer than " + std::to_string(target_limit) + " bytes (max_target_bytes)", "header-limit");
+      return refuse(http::status::request_header_fields_too_large,
+                    "request headers larger than " + std::to_string(app_.options().max_header_bytes) +
+                        " bytes (max_header_bytes)",
+                    "header-limit");
+    }
+    if (ec == beast::error::timeout || ec == net::error::connection_reset || ec == net::error::eof ||
+        ec == net::error::operation_aborted || ec == http::error::partial_message)
+      return;   // the client went away or fell silent: nothing to answer
+    if (ec) return refuse(http::status::bad_request, "malformed HTTP request: " + ec.message(), "malformed");
     Request req = parser_->release();
     if (websocket::is_upgrade(req)) {
       Response refusal;
-      auto session = app_.authorize_stream(req, &refusal);
+      auto session = app_.authorize_stream(req, RequestContext{peer_}, &refusal);
       if (!session) {
         refusal.keep_alive(false);
         app_.metrics().observe_request("GET", "/api/sessions/{id}/stream", static_cast<int>(refusal.result_int()), 0.0);
         return send(std::move(refusal));
       }
       stream_.expires_never();
-      std::make_shared<WebSocketSession>(stream_.release_socket(), app_, std::move(session))->run(std::move(req));
+      std::make_shared<WebSocketSession>(stream_.release_socket(), app_, std::move(session), ticket_)->run(std::move(req));
       return;
     }
     // The request is answered on a handler thread, not here: a handler may hash a password
@@ -219,8 +268,21 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     // meanwhile.
     stream_.expires_never();
     net::post(handlers_, [self = shared_from_this(), req = std::move(req)]() mutable {
-      Response res = self->app_.handle(req, RequestContext{self->client_});
-      net::post(self->stream_.get_executor(), [self, res = std::move(res)]() mutable { self->send(std::move(res)); });
+      auto answer = std::make_shared<Answer>();
+      try {
+        *answer = self->app_.respond(req, RequestContext{self->peer_});
+      } catch (...) {   // respond() does not throw; this is the last line of defence
+        answer->response = Response{http::status::internal_server_error, req.version()};
+        answer->response.set(http::field::content_type, "application/json");
+        answer->response.body() = "{\"error\":\"internal error\",\"status\":500}";
+        answer->response.keep_alive(false);
+        answer->response.prepare_payload();
+        answer->stream.reset();
+      }
+      net::post(self->stream_.get_executor(), [self, answer]() mutable {
+        if (answer->stream) self->send_stream(answer);
+        else self->send(std::move(answer->response));
+      });
     });
   }
 
@@ -231,6 +293,73 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     http::async_write(stream_, *sp, [self = shared_from_this(), sp, close](beast::error_code ec, std::size_t) {
       if (ec) return;
       if (close) return self->do_close();
+      self->do_read();
+    });
+  }
+
+  // A streamed answer (App's BodySource): the head with chunked encoding, then each piece made on
+  // a handler thread once the previous one is written, then the last chunk.
+  struct Streamed {
+    std::shared_ptr<Answer> answer;
+    http::response<http::empty_body> head;
+    std::optional<http::response_serializer<http::empty_body>> serializer;
+    std::shared_ptr<std::string> piece;
+  };
+
+  void send_stream(std::shared_ptr<Answer> answer) {
+    auto st = std::make_shared<Streamed>();
+    st->answer = answer;
+    st->head.result(answer->response.result());
+    st->head.version(answer->response.version());
+    for (const auto& f : answer->response) st->head.set(f.name_string(), f.value());
+    st->head.keep_alive(answer->response.keep_alive());
+    st->head.chunked(true);
+    st->serializer.emplace(st->head);
+    stream_.expires_after(std::chrono::seconds(30));
+    http::async_write_header(stream_, *st->serializer, [self = shared_from_this(), st](beast::error_code ec, std::size_t) {
+      if (ec) return;
+      self->next_piece(st);
+    });
+  }
+
+  void next_piece(std::shared_ptr<Streamed> st) {
+    net::post(handlers_, [self = shared_from_this(), st] {
+      auto piece = std::make_shared<std::string>();
+      bool more = false, failed = false;
+      try {
+        more = st->answer->stream->next(*piece);
+      } catch (const std::exception& e) {
+        failed = true;
+        std::fprintf(stderr, "maglev-lab: a streamed answer broke off: %s\n", config::excerpt(e.what(), 300).c_str());
+      }
+      net::post(self->stream_.get_executor(), [self, st, piece, more, failed] {
+        if (failed) {   // cut off without the last chunk: the client sees an incomplete answer
+          beast::error_code ignored;
+          self->stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+          return;
+        }
+        self->stream_.expires_after(std::chrono::seconds(30));
+        if (!piece->empty()) {
+          st->piece = piece;
+          net::async_write(self->stream_, http::make_chunk(net::buffer(*st->piece)),
+                           [self, st, more](beast::error_code ec, std::size_t) {
+                             if (ec) return;
+                             if (more) self->next_piece(st);
+                             else self->last_chunk(st);
+                           });
+        } else if (more) {
+          self->next_piece(st);
+        } else {
+          self->last_chunk(st);
+        }
+      });
+    });
+  }
+
+  void last_chunk(std::shared_ptr<Streamed> st) {
+    net::async_write(stream_, http::make_chunk_last(), [self = shared_from_this(), st](beast::error_code ec, std::size_t) {
+      if (ec) return;
+      if (!st->head.keep_alive()) return self->do_close();
       self->do_read();
     });
   }
@@ -255,16 +384,20 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   beast::flat_buffer buffer_;
   App& app_;
   net::io_context& handlers_;
-  std::string client_;
+  std::shared_ptr<void> ticket_;   // counts this connection against max_connections
+  std::string peer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   std::array<char, 16384> drain_{};
 };
 
 // ---------------------------------------------------------------- listener
+// Accepts up to max_connections connections at once; one past it is closed at once (the
+// client sees the connection end), and a failing accept (no file descriptor left) is retried
+// after a pause instead of at once.
 class Listener : public std::enable_shared_from_this<Listener> {
  public:
   Listener(net::io_context& ioc, tcp::endpoint endpoint, App& app, net::io_context& handlers)
-      : ioc_(ioc), acceptor_(net::make_strand(ioc)), app_(app), handlers_(handlers) {
+      : ioc_(ioc), acceptor_(net::make_strand(ioc)), retry_(acceptor_.get_executor()), app_(app), handlers_(handlers) {
     beast::error_code ec;
     acceptor_.open(endpoint.protocol(), ec);
     if (!ec) acceptor_.set_option(net::socket_base::reuse_address(true), ec);
@@ -280,6 +413,7 @@ class Listener : public std::enable_shared_from_this<Listener> {
     net::post(acceptor_.get_executor(), [self = shared_from_this()] {
       beast::error_code ec;
       self->acceptor_.close(ec);
+      self->retry_.cancel();
     });
   }
 
@@ -288,14 +422,38 @@ class Listener : public std::enable_shared_from_this<Listener> {
     acceptor_.async_accept(net::make_strand(ioc_), beast::bind_front_handler(&Listener::on_accept, shared_from_this()));
   }
   void on_accept(beast::error_code ec, tcp::socket socket) {
-    if (ec == net::error::operation_aborted) return;
-    if (!ec) std::make_shared<HttpSession>(std::move(socket), app_, handlers_)->run();
-    if (acceptor_.is_open()) do_accept();
+    if (ec == net::error::operation_aborted || !acceptor_.is_open()) return;
+    if (ec) {
+      if (!reported_) std::fprintf(stderr, "maglev-lab: accept failed (%s); retrying\n", ec.message().c_str());
+      reported_ = true;
+      retry_.expires_after(std::chrono::milliseconds(100));
+      retry_.async_wait([self = shared_from_this()](beast::error_code e) {
+        if (!e && self->acceptor_.is_open()) self->do_accept();
+      });
+      return;
+    }
+    reported_ = false;
+    if (connections_->load() >= app_.options().max_connections) {
+      if (refused_++ % 1000 == 0)
+        std::fprintf(stderr, "maglev-lab: %d connections open (max_connections); refusing more\n", connections_->load());
+      beast::error_code ignored;
+      socket.close(ignored);
+    } else {
+      ++*connections_;
+      // The ticket lives as long as the connection (HTTP, then a WebSocket): its end frees the place.
+      std::shared_ptr<void> ticket(nullptr, [n = connections_](void*) { --*n; });
+      std::make_shared<HttpSession>(std::move(socket), app_, handlers_, std::move(ticket))->run();
+    }
+    do_accept();
   }
   net::io_context& ioc_;
   tcp::acceptor acceptor_;
+  net::steady_timer retry_;
   App& app_;
   net::io_context& handlers_;
+  std::shared_ptr<std::atomic<int>> connections_ = std::make_shared<std::atomic<int>>(0);
+  bool reported_ = false;
+  std::int64_t refused_ = 0;
 };
 
 }  // namespace
@@ -322,6 +480,19 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
     : impl_(std::make_unique<Impl>()) {
   auto& m = *impl_;
   m.options = options;
+  // Every connection is a file descriptor: take what the hard limit allows, and say so when it
+  // is below max_connections (connections past the descriptors are then refused by accept).
+  if (rlimit rl{}; getrlimit(RLIMIT_NOFILE, &rl) == 0) {
+    if (rl.rlim_cur < rl.rlim_max) {
+      rl.rlim_cur = rl.rlim_max;
+      setrlimit(RLIMIT_NOFILE, &rl);
+      getrlimit(RLIMIT_NOFILE, &rl);
+    }
+    const auto wanted = static_cast<rlim_t>(options.max_connections) + 256;
+    if (rl.rlim_cur != RLIM_INFINITY && rl.rlim_cur < wanted)
+      log("file descriptor limit " + std::to_string(rl.rlim_cur) + " is below max_connections + 256 (" +
+          std::to_string(wanted) + "): raise it (ulimit -n) or lower max_connections");
+  }
   const std::filesystem::path db(options.database);
   if (options.database != ":memory:" && db.has_parent_path()) std::filesystem::create_directories(db.parent_path());
   m.store = open_sqlite_store(db, options.migrations);

@@ -39,8 +39,12 @@ std::string ServerMetrics::prometheus_text() {
   gauge("maglev_frames_sent_total", "WebSocket sample frames queued to viewers.", "counter", frames_sent);
   gauge("maglev_frames_dropped_total", "WebSocket sample frames dropped for slow viewers.", "counter", frames_dropped);
   gauge("maglev_viewers", "WebSocket viewers connected.", "gauge", viewers);
+  gauge("maglev_ws_messages_dropped_total", "WebSocket text messages (events, pongs) dropped for viewers whose queue was full.",
+        "counter", ws_messages_dropped);
   gauge("maglev_store_queue", "Storage jobs waiting for the writer thread.", "gauge", store_queue);
-  gauge("maglev_store_errors_total", "Storage jobs that failed.", "counter", store_errors);
+  gauge("maglev_store_errors_total", "Storage jobs given up after every try (a trace chunk's ends its session).", "counter", store_errors);
+  gauge("maglev_store_retries_total", "Storage jobs tried again after a failure.", "counter", store_retries);
+  gauge("maglev_store_queue_bytes", "Bytes of storage jobs waiting for the writer thread.", "gauge", store_queue_bytes);
   std::lock_guard lock(mutex_);
   os << "# HELP maglev_http_requests_total HTTP requests by method, route and status.\n"
         "# TYPE maglev_http_requests_total counter\n";

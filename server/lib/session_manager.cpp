@@ -1,6 +1,7 @@
-// Real-time sessions: pacing, streaming and storage (see session_manager.h).
+// Real-time sessions: admission, pacing, control, streaming and storage (see session_manager.h).
 #include "maglev/server/session_manager.h"
 
+#include "maglev/config/json_text.h"
 #include "maglev/sim/simulated_rig.h"
 #include "thread_name.h"
 
@@ -26,6 +27,10 @@ namespace {
 // A running session's new samples go to the store this often. Half a second, so that with the
 // writer's own delay a crash still loses at most the last second (the crash test shows it).
 constexpr auto kFlushInterval = std::chrono::milliseconds(500);
+// A write is tried this often in all before its data is given up (and its session faulted).
+constexpr int kWriteAttempts = 3;
+// Changes asked of a rig session that its thread has not applied yet.
+constexpr std::size_t kMaxPendingChanges = 16;
 
 std::int64_t unix_ms() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
@@ -38,6 +43,20 @@ std::string new_session_id() {
   char hex[2 * sizeof b + 1];
   sodium_bin2hex(hex, sizeof hex, b, sizeof b);
   return std::string(hex);
+}
+
+std::string bytes_text(std::int64_t b) {
+  char buf[48];
+  if (b >= (std::int64_t{1} << 30)) std::snprintf(buf, sizeof buf, "%.2f GiB", static_cast<double>(b) / (1 << 30));
+  else if (b >= (1 << 20)) std::snprintf(buf, sizeof buf, "%.1f MiB", static_cast<double>(b) / (1 << 20));
+  else std::snprintf(buf, sizeof buf, "%lld bytes", static_cast<long long>(b));
+  return buf;
+}
+
+std::string number_text(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", x);
+  return buf;
 }
 
 // Sample frame (docs/streaming.md), little-endian:
@@ -66,9 +85,43 @@ const char* to_string(SessionState state) {
   return "unknown";
 }
 
+// ---------------------------------------------------------------- trace budget
+
+TraceBudget::Lease& TraceBudget::Lease::operator=(Lease&& o) noexcept {
+  if (this != &o) {
+    release();
+    budget_ = std::exchange(o.budget_, nullptr);
+    bytes_ = o.bytes_;
+  }
+  return *this;
+}
+
+void TraceBudget::Lease::release() {
+  if (budget_) budget_->used_ -= bytes_;
+  budget_ = nullptr;
+}
+
+std::optional<TraceBudget::Lease> TraceBudget::take(std::int64_t bytes) {
+  std::int64_t used = used_.load();
+  do {
+    if (used + bytes > limit_) return std::nullopt;
+  } while (!used_.compare_exchange_weak(used, used + bytes));
+  return Lease(this, bytes);
+}
+
+// ---------------------------------------------------------------- session
+
 SessionState LabSession::state() {
   std::lock_guard lock(mutex_);
   return state_;
+}
+
+std::size_t LabSession::viewer_count() {
+  std::lock_guard lock(mutex_);
+  std::size_t n = 0;
+  for (const auto& w : viewers_)
+    if (!w.expired()) ++n;
+  return n;
 }
 
 std::string LabSession::end_reason() {
@@ -78,7 +131,7 @@ std::string LabSession::end_reason() {
 
 json LabSession::status() {
   std::lock_guard lock(mutex_);
-  const auto& loop = run_->loop();
+  const auto& loop = run_->loop();   // its constant parts only: the rig's thread may be stepping it
   const auto& doc = run_->experiment().document;
   size_t live_viewers = 0;
   for (const auto& w : viewers_)
@@ -90,20 +143,26 @@ json LabSession::status() {
             {"controller_type", run_->current_controller().value("type", "")},
             {"rig", external_ ? rig_id_ : "sim:" + doc["plant"].value("preset", std::string())},
             {"sample_time_s", loop.sample_time_s()},
-            {"samples_done", loop.samples_done()},
+            {"samples_done", published_},
             {"samples_total", loop.samples_total()},
-            {"t_s", static_cast<double>(loop.samples_done()) * loop.sample_time_s()},
+            {"t_s", static_cast<double>(published_) * loop.sample_time_s()},
             {"late_ticks", late_ticks_},
             {"viewers", live_viewers},
             {"columns", columns_},
             {"reference", run_->current_reference()},
             {"controller", run_->current_controller()}};
   if (ended()) j["reason"] = reason_;
+  if (!ended() && stop_request_) {
+    j["stopping"] = true;
+    j["stop_at_sample"] = stop_at_;
+  }
   return j;
 }
 
+// ---------------------------------------------------------------- manager
+
 SessionManager::SessionManager(Store& store, const ServerOptions& options, ServerMetrics& metrics)
-    : store_(store), options_(options), metrics_(metrics) {
+    : store_(store), options_(options), metrics_(metrics), budget_(options.max_live_trace_bytes) {
   init_crypto();
   const size_t n = static_cast<size_t>(std::max(1, options_.scheduler_threads));
   shards_.resize(n);
@@ -124,7 +183,14 @@ void SessionManager::shutdown() {
   }
   for (auto& s : all) {
     std::lock_guard lock(s->mutex_);
-    if (!s->ended()) finish(*s, SessionState::stopped, "server shut down");
+    if (s->ended()) continue;
+    // A rig's thread that still steps its session ends it itself (RigManager::shutdown runs
+    // first and waits for it); one that never started it leaves it to us.
+    if (s->external_ && s->runner_active_) {
+      s->stop_request_ = "server shut down";
+      continue;
+    }
+    finish(*s, SessionState::stopped, "server shut down");
   }
   drain_store();
   {
@@ -138,7 +204,7 @@ void SessionManager::shutdown() {
 std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json& document, bool start_now) {
   config::ParseOptions popts = sim::parse_options();
   popts.max_duration_s = options_.max_session_s;
-  auto run = std::make_unique<LiveRun>(document, popts);   // throws ConfigError
+  auto run = std::make_unique<LiveRun>(document, popts);   // throws ConfigError; reserves nothing
   auto s = std::shared_ptr<LabSession>(new LabSession());
   s->run_ = std::move(run);
   const std::string rig = "sim:" + s->run_->experiment().plant.preset;
@@ -148,7 +214,7 @@ std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json
 std::shared_ptr<LabSession> SessionManager::create_external(
     const User& owner, const json& document, bool start_now, const std::string& rig_id,
     const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant,
-    std::function<json()> extra_metrics) {
+    std::function<json()> extra_metrics, std::pair<double, double> rig_range) {
   config::ParseOptions popts = sim::parse_options();
   popts.max_duration_s = options_.max_session_s;
   auto run = std::make_unique<LiveRun>(document, popts, make_plant);   // throws ConfigError
@@ -156,12 +222,50 @@ std::shared_ptr<LabSession> SessionManager::create_external(
   s->run_ = std::move(run);
   s->external_ = true;
   s->rig_id_ = rig_id;
+  s->rig_range_ = rig_range;
   s->extra_metrics_ = std::move(extra_metrics);
   return admit(owner, std::move(s), start_now, rig_id);
 }
 
 std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared_ptr<LabSession> s, bool start_now,
                                                   const std::string& rig) {
+  auto& loop = s->run_->loop();
+  const auto& ex = s->run_->experiment();
+  const std::int64_t samples = loop.samples_total();
+  const auto columns = static_cast<std::int64_t>(loop.trace().columns());
+  // What the run would take: in memory while live (a row of doubles and a saturation byte per
+  // sample) and in the store (its document and the rows).
+  if (samples > options_.max_samples_per_run)
+    throw SessionError(413, "the run would have " + std::to_string(samples) + " samples (duration_s " +
+                                number_text(ex.duration_s) + " s / sample_time_s " + number_text(ex.sample_time_s) +
+                                " s); this server runs at most " +
+                                std::to_string(options_.max_samples_per_run) +
+                                " per run (max_samples_per_run): shorten the run or lengthen the sample time");
+  const std::int64_t trace_bytes = samples * (columns * 8 + 1);
+  const std::string document_text = config::safe_dump(ex.document);
+  const std::int64_t store_bytes = static_cast<std::int64_t>(document_text.size()) + samples * columns * 8;
+  if (const auto backlog = queue_bytes_.load(); backlog > options_.store_queue_high_water_bytes)
+    throw SessionError(503, "the storage writer is " + bytes_text(backlog) + " behind (store_queue_high_water_bytes = " +
+                                bytes_text(options_.store_queue_high_water_bytes) +
+                                "); new sessions wait until it catches up",
+                       5);
+  if (options_.max_user_storage_bytes > 0) {
+    // Stored runs, plus what the user's live sessions will still write.
+    std::int64_t pending = 0;
+    {
+      std::lock_guard lock(sessions_mutex_);
+      for (auto& [id, other] : sessions_) {
+        if (other->owner_id_ != owner.id) continue;
+        std::lock_guard l2(other->mutex_);
+        if (!other->ended()) pending += std::max<std::int64_t>(0, other->planned_store_bytes_ - other->flushed_bytes_);
+      }
+    }
+    const std::int64_t stored = store_.stored_bytes(owner.id);
+    if (stored + pending + store_bytes > options_.max_user_storage_bytes)
+      throw SessionError(413, "your runs take " + bytes_text(stored + pending) + " of your storage quota of " +
+                                  bytes_text(options_.max_user_storage_bytes) + " (max_user_storage_bytes), and this run needs " +
+                                  bytes_text(store_bytes) + ": delete runs you no longer need (DELETE /api/runs/{id})");
+  }
   {
     std::lock_guard lock(sessions_mutex_);
     std::int64_t mine = 0, live = 0;
@@ -173,18 +277,27 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
     }
     if (live >= options_.max_sessions_total)
       throw SessionError(429, "the server runs its limit of " + std::to_string(options_.max_sessions_total) +
-                                  " sessions (max_sessions_total); try again later");
+                                  " sessions (max_sessions_total); try again later",
+                         30);
     if (mine >= options_.max_sessions_per_user)
       throw SessionError(429, "you already have " + std::to_string(mine) + " live sessions (max_sessions_per_user = " +
                                   std::to_string(options_.max_sessions_per_user) + "); stop one first");
+    auto lease = budget_.take(trace_bytes);
+    if (!lease)
+      throw SessionError(429, "the live sessions hold " + bytes_text(budget_.used()) + " of the server's " +
+                                  bytes_text(budget_.limit()) + " of trace memory (max_live_trace_bytes) and this run needs " +
+                                  bytes_text(trace_bytes) + "; try again when sessions have ended, or make the run shorter",
+                         30);
+    s->trace_lease_ = std::move(*lease);
+    s->planned_store_bytes_ = store_bytes;
     do s->id_ = new_session_id();
     while (sessions_.count(s->id_));
     s->owner_id_ = owner.id;
-    const auto& tr = s->run_->loop().trace();
+    s->self_ = s;
+    const auto& tr = loop.trace();
     for (const auto& c : tr.column_names()) s->columns_.push_back(c);
     for (size_t c = 0; c < s->columns_.size(); ++c)
       if (s->columns_[c] == "saturated") s->saturated_col_ = static_cast<int>(c);
-    const auto& ex = s->run_->experiment();
     RunStart rs;
     rs.owner_id = owner.id;
     rs.document = ex.document;
@@ -192,12 +305,19 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
     rs.controller_type = ex.document["controller"].value("type", "");
     rs.rig = rig;
     rs.sample_time_s = ex.sample_time_s;
-    rs.samples_planned = s->run_->loop().samples_total();
+    rs.samples_planned = samples;
     rs.columns = s->columns_;
     rs.started_at_ms = unix_ms();
     rs.software_version = MAGLEV_VERSION;
-    s->run_id_ = store_.create_run(rs);
+    s->run_id_ = store_.create_run(rs);   // throws StoreError: the lease goes with s
     s->last_action_ = clock_type::now();
+  }
+  // Admitted: the trace is reserved (and its first pages mapped) here, on the caller's thread,
+  // not in the real-time loop. A simulated session is started too (its first measurement).
+  if (s->external_) loop.reserve();
+  else loop.start();
+  {
+    std::lock_guard lock(sessions_mutex_);
     sessions_[s->id_] = s;
     ++metrics_.sessions_live;
     ++metrics_.sessions_started;
@@ -224,6 +344,8 @@ std::vector<std::shared_ptr<LabSession>> SessionManager::list(std::optional<std:
     if (!owner_id || s->owner_id_ == *owner_id) out.push_back(s);
   return out;
 }
+
+// ---------------------------------------------------------------- control
 
 void SessionManager::start(LabSession& s) {
   std::lock_guard lock(s.mutex_);
@@ -267,12 +389,40 @@ void SessionManager::resume(LabSession& s) {
   add_event(s, {{"event", "resumed"}, {"sample", s.run_->loop().samples_done()}});
 }
 
-void SessionManager::stop(LabSession& s, const std::string& reason) {
-  std::lock_guard lock(s.mutex_);
-  if (s.ended())
-    throw SessionError(409, std::string("session has already ended (") + to_string(s.state_) + ")");
-  if (s.state_ == SessionState::running && !s.external_) advance(s, clock_type::now());
-  if (!s.ended()) finish(s, SessionState::stopped, reason);
+json SessionManager::stop(LabSession& s, const std::string& reason) {
+  json status;
+  {
+    std::lock_guard lock(s.mutex_);
+    if (s.ended())
+      throw SessionError(409, std::string("session has already ended (") + to_string(s.state_) + ")");
+    if (s.external_ && s.runner_active_) {
+      // The rig's thread is waiting for the rig's next sample: it ends the session there.
+      if (!s.stop_request_) {
+        s.stop_request_ = reason;
+        s.stop_at_ = s.published_ + 1;
+      }
+      s.last_action_ = clock_type::now();
+    } else {
+      if (s.state_ == SessionState::running && !s.external_) advance(s, clock_type::now());
+      if (!s.ended()) finish(s, SessionState::stopped, reason);
+    }
+  }
+  status = s.status();
+  if (!status.contains("stop_at_sample")) status["stop_at_sample"] = status["samples_done"];
+  return status;
+}
+
+void SessionManager::record_change(LabSession& s, PreparedChange&& change, long sample) {
+  json recorded = change.recorded;
+  s.run_->install_change(std::move(change));
+  RunChange rc{sample, unix_ms(), recorded};
+  StoreJob job;
+  job.kind = StoreJob::Kind::change;
+  job.run_id = s.run_id_;
+  job.bytes = 256;
+  job.run = [run_id = s.run_id_, rc](Store& st) { st.add_change(run_id, rc); };
+  enqueue(std::move(job));
+  add_event(s, {{"event", "changed"}, {"sample", sample}, {"change", recorded}});
 }
 
 json SessionManager::change(LabSession& s, const json& change) {
@@ -282,15 +432,20 @@ json SessionManager::change(LabSession& s, const json& change) {
   const auto now = clock_type::now();
   if (s.state_ == SessionState::running && !s.external_) advance(s, now);   // the change lands at the current sample
   if (s.ended()) throw SessionError(409, "session ended before the change");
-  json recorded = s.run_->apply_change(change);   // throws ConfigError, nothing changed
-  const long sample = s.run_->loop().samples_done();
-  RunChange rc{sample, unix_ms(), recorded};
-  const auto run_id = s.run_id_;
-  enqueue([run_id, rc](Store& st) { st.add_change(run_id, rc); });
+  if (s.stop_request_) throw SessionError(409, "the session is stopping; nothing to change");
+  const long requested_at = s.published_;
+  const bool queued = s.external_ && s.runner_active_;
+  const long sample = queued ? requested_at + 1 : requested_at;
+  if (queued && s.pending_changes_.size() >= kMaxPendingChanges)
+    throw SessionError(429, "the rig has " + std::to_string(kMaxPendingChanges) + " changes waiting for its next sample", 1);
+  PreparedChange prepared = s.run_->prepare_change(change, sample);   // throws ConfigError, nothing changed
+  json recorded = prepared.recorded;
+  if (queued) s.pending_changes_.push_back({std::move(prepared), sample});
+  else record_change(s, std::move(prepared), sample);
   s.last_action_ = now;
-  json event = {{"event", "changed"}, {"sample", sample}, {"change", recorded}};
-  add_event(s, event);
   recorded["sample"] = sample;
+  recorded["requested_at_sample"] = requested_at;
+  if (queued) recorded["pending"] = true;
   return recorded;
 }
 
@@ -299,18 +454,29 @@ json SessionManager::add_viewer(LabSession& s, std::weak_ptr<Viewer> viewer) {
   s.viewers_.push_back(std::move(viewer));
   ++metrics_.viewers;
   const auto& loop = s.run_->loop();
-  return {{"type", "hello"},
-          {"session", s.id_},
-          {"run_id", s.run_id_},
-          {"state", to_string(s.state_)},
-          {"columns", s.columns_},
-          {"sample_time_s", loop.sample_time_s()},
-          {"samples_total", loop.samples_total()},
-          {"next_sample", s.frame_from_},
-          {"output_min", loop.controller().output_min()},
-          {"output_max", loop.controller().output_max()},
-          {"frame_format", "MLF1"}};
+  double lo = loop.controller().output_min(), hi = loop.controller().output_max();
+  json hello = {{"type", "hello"},
+                {"session", s.id_},
+                {"run_id", s.run_id_},
+                {"state", to_string(s.state_)},
+                {"columns", s.columns_},
+                {"sample_time_s", loop.sample_time_s()},
+                {"samples_total", loop.samples_total()},
+                {"next_sample", s.frame_from_},
+                {"frame_format", "MLF1"}};
+  if (s.rig_range_) {
+    // What the rig applies: its own range, within the controller's limits.
+    hello["rig_command_min"] = s.rig_range_->first;
+    hello["rig_command_max"] = s.rig_range_->second;
+    lo = std::max(lo, s.rig_range_->first);
+    hi = std::min(hi, s.rig_range_->second);
+  }
+  hello["output_min"] = lo;
+  hello["output_max"] = hi;
+  return hello;
 }
+
+// ---------------------------------------------------------------- simulated sessions
 
 void SessionManager::scheduler_loop(size_t index) {
   name_this_thread("mlab-sched-" + std::to_string(index));
@@ -330,7 +496,10 @@ void SessionManager::scheduler_loop(size_t index) {
       if (s->external_) continue;   // its rig's thread watches it (step_external, idle_external)
       std::lock_guard lock(s->mutex_);
       now = clock_type::now();
-      if (s->state_ == SessionState::running) {
+      if (s->ended()) continue;
+      if (!s->storage_fault_.empty()) {
+        finish(*s, SessionState::fault, s->storage_fault_);
+      } else if (s->state_ == SessionState::running) {
         advance(*s, now);
       } else if ((s->state_ == SessionState::created || s->state_ == SessionState::paused) &&
                  now - s->last_action_ > std::chrono::duration<double>(options_.idle_timeout_s)) {
@@ -380,6 +549,7 @@ void SessionManager::advance(LabSession& s, clock_type::time_point now) {
     loop.step();
     note_events(s, loop.samples_done() - 1);
   }
+  s.published_ = loop.samples_done();
   metrics_.samples += loop.samples_done() - before;
   if (loop.samples_done() >= loop.samples_total()) {
     finish(s, SessionState::completed, "");
@@ -422,10 +592,10 @@ void SessionManager::send_frame(LabSession& s, clock_type::time_point now) {
   if (!s.pending_events_.empty()) {
     json msg = {{"type", "events"}, {"events", s.pending_events_}};
     s.pending_events_ = json::array();
-    broadcast(s, std::make_shared<const std::string>(msg.dump()), false);
+    broadcast(s, std::make_shared<const std::string>(config::safe_dump(msg)), false);
   }
   const auto& trace = s.run_->loop().trace();
-  const long from = s.frame_from_, to = s.run_->loop().samples_done();
+  const long from = s.frame_from_, to = s.published_;
   if (to <= from) return;
   const size_t cols = trace.columns();
   auto frame = std::make_shared<std::string>(kFrameHeader + static_cast<size_t>(to - from) * cols * 8, '\0');
@@ -471,16 +641,24 @@ void SessionManager::broadcast(LabSession& s, std::shared_ptr<const std::string>
 }
 
 void SessionManager::flush(LabSession& s) {
-  const long to = s.run_->loop().samples_done();
+  const long to = s.published_;
   if (to > s.flushed_to_) {
     auto chunk = std::make_shared<TraceChunk>(trace_chunk(s.run_->loop().trace(), s.flushed_to_, to - s.flushed_to_));
-    s.flushed_to_ = to;
     const auto run_id = s.run_id_;
     const auto late = s.late_ticks_;
-    enqueue([run_id, chunk, to, late](Store& st) {
+    StoreJob job;
+    job.kind = StoreJob::Kind::chunk;
+    job.run_id = run_id;
+    job.bytes = chunk->data.size();
+    job.first_sample = s.flushed_to_;
+    job.session = s.self_;   // so that a chunk that cannot be stored ends the session
+    job.run = [run_id, chunk, to, late](Store& st) {
       st.append_trace_chunk(run_id, *chunk);
       st.update_progress(run_id, to, late);
-    });
+    };
+    s.flushed_bytes_ += static_cast<std::int64_t>(chunk->data.size());
+    s.flushed_to_ = to;
+    enqueue(std::move(job));
   }
 }
 
@@ -490,28 +668,40 @@ void SessionManager::finish(LabSession& s, SessionState state, const std::string
   s.reason_ = reason;
   s.ended_at_ = now;
   s.finished_ = true;
+  s.stop_request_.reset();
+  s.pending_changes_.clear();
   --metrics_.sessions_live;
   flush(s);
   const auto& loop = s.run_->loop();
   json metrics = nullptr;
-  if (loop.samples_done() >= 2) metrics = config::metrics_to_json(loop.metrics(s.run_->experiment().metrics_options));
+  if (s.published_ >= 2) metrics = config::metrics_to_json(loop.metrics(s.run_->experiment().metrics_options));
   if (s.extra_metrics_) {
     json extra = s.extra_metrics_();
     if (metrics.is_null()) metrics = json::object();
     if (extra.is_object()) metrics.update(extra);
   }
-  RunFinish f{to_string(state), reason, metrics, loop.samples_done(), s.late_ticks_, unix_ms()};
-  const auto run_id = s.run_id_;
-  enqueue([run_id, f](Store& st) { st.finish_run(run_id, f); });
+  RunFinish f{to_string(state), reason, metrics, s.published_, s.late_ticks_, unix_ms()};
+  StoreJob job;
+  job.kind = StoreJob::Kind::finish;
+  job.run_id = s.run_id_;
+  job.bytes = 1024;
+  job.run = [run_id = s.run_id_, f](Store& st) { st.finish_run(run_id, f); };
+  enqueue(std::move(job));
   add_event(s, {{"event", "stopped"},
-                {"sample", loop.samples_done()},
+                {"sample", s.published_},
                 {"outcome", to_string(state)},
                 {"reason", reason},
                 {"metrics", metrics}});
   send_frame(s, now);
   for (auto& w : s.viewers_)
     if (auto v = w.lock()) v->finish();
+  // Its rows are stored (or queued for the writer) and sent: the memory goes back at once, not
+  // when the session is forgotten a minute later.
+  s.run_->loop().release_trace();
+  s.trace_lease_.release();
 }
+
+// ---------------------------------------------------------------- sessions on a physical rig
 
 void SessionManager::watch_external(LabSession& s, clock_type::time_point now) {
   bool any = false;
@@ -529,36 +719,31 @@ void SessionManager::watch_external(LabSession& s, clock_type::time_point now) {
   }
 }
 
-bool SessionManager::start_external(LabSession& s) {
-  std::lock_guard lock(s.mutex_);
-  if (s.ended()) return false;
-  try {
-    s.run_->loop().start();
-  } catch (const std::exception& e) {
-    finish(s, SessionState::fault, e.what());
-    return false;
-  }
-  return true;
-}
-
-bool SessionManager::step_external(LabSession& s) {
-  std::lock_guard lock(s.mutex_);
-  if (s.ended()) return false;
-  if (s.state_ != SessionState::running) return true;   // created: not started yet
+bool SessionManager::between_samples(LabSession& s) {
   auto& loop = s.run_->loop();
-  try {
-    loop.step();
-  } catch (const std::exception& e) {
-    finish(s, SessionState::fault, e.what());
-    return false;
-  }
-  const long k = loop.samples_done() - 1;
-  ++metrics_.samples;
-  note_events(s, k);
+  const long k = loop.samples_done();   // the sample the loop goes on with
+  const long before = s.published_;
+  s.published_ = k;
+  metrics_.samples += k - before;
+  if (k > 0 && k > before) note_events(s, k - 1);
   const auto now = clock_type::now();
-  if (loop.samples_done() >= loop.samples_total()) {
+  if (k >= loop.samples_total()) {
     finish(s, SessionState::completed, "");
     return false;
+  }
+  if (!s.storage_fault_.empty()) {
+    finish(s, SessionState::fault, s.storage_fault_);
+    return false;
+  }
+  if (s.stop_request_) {
+    const std::string reason = *s.stop_request_;
+    finish(s, SessionState::stopped, reason);   // lands at sample k (the stop_at_ it was promised)
+    return false;
+  }
+  while (!s.pending_changes_.empty()) {
+    auto p = std::move(s.pending_changes_.front());
+    s.pending_changes_.pop_front();
+    record_change(s, std::move(p.change), k);
   }
   if (k % 50 == 0) {
     watch_external(s, now);
@@ -572,9 +757,51 @@ bool SessionManager::step_external(LabSession& s) {
   return true;
 }
 
+bool SessionManager::start_external(LabSession& s) {
+  {
+    std::lock_guard lock(s.mutex_);
+    if (s.ended()) return false;
+    if (s.stop_request_) {
+      finish(s, SessionState::stopped, *s.stop_request_);
+      return false;
+    }
+    s.runner_active_ = true;   // from here on only this thread touches the loop
+  }
+  try {
+    s.run_->loop().start();   // waits for the rig's sample 0, without the lock
+  } catch (const std::exception& e) {
+    std::lock_guard lock(s.mutex_);
+    finish(s, SessionState::fault, e.what());
+    return false;
+  }
+  std::lock_guard lock(s.mutex_);
+  return between_samples(s);
+}
+
+bool SessionManager::step_external(LabSession& s) {
+  {
+    std::lock_guard lock(s.mutex_);
+    if (s.ended()) return false;
+  }
+  try {
+    s.run_->loop().step();   // sends the command, waits for the rig's next sample: no lock held
+  } catch (const std::exception& e) {
+    std::lock_guard lock(s.mutex_);
+    s.published_ = s.run_->loop().samples_done();
+    if (!s.ended()) finish(s, SessionState::fault, e.what());
+    return false;
+  }
+  std::lock_guard lock(s.mutex_);
+  return between_samples(s);
+}
+
 bool SessionManager::idle_external(LabSession& s) {
   std::lock_guard lock(s.mutex_);
   if (s.ended()) return false;
+  if (!s.storage_fault_.empty()) {
+    finish(s, SessionState::fault, s.storage_fault_);
+    return false;
+  }
   if (s.state_ == SessionState::created &&
       clock_type::now() - s.last_action_ > std::chrono::duration<double>(options_.idle_timeout_s)) {
     finish(s, SessionState::stopped, "idle for more than " + std::to_string(options_.idle_timeout_s) + " s");
@@ -588,9 +815,13 @@ void SessionManager::fault_external(LabSession& s, const std::string& reason) {
   if (!s.ended()) finish(s, SessionState::fault, reason);
 }
 
-void SessionManager::enqueue(std::function<void(Store&)> job) {
+// ---------------------------------------------------------------- storage writer
+
+void SessionManager::enqueue(StoreJob job) {
   {
     std::lock_guard lock(queue_mutex_);
+    queue_bytes_ += static_cast<std::int64_t>(job.bytes);
+    metrics_.store_queue_bytes = queue_bytes_.load();
     queue_.push_back(std::move(job));
     ++metrics_.store_queue;
   }
@@ -600,6 +831,26 @@ void SessionManager::enqueue(std::function<void(Store&)> job) {
 void SessionManager::drain_store() {
   std::unique_lock lock(queue_mutex_);
   drained_cv_.wait(lock, [&] { return queue_.empty() && !writer_busy_; });
+}
+
+// A job that failed kKWriteAttempts times: its data is lost to the store. A trace chunk's loss
+// ends its session as a fault (a trace with a hole is never written); the run's later chunks
+// are skipped, its finish still written.
+void SessionManager::job_failed(StoreJob& job, const std::string& error) {
+  ++metrics_.store_errors;
+  std::fprintf(stderr, "maglev-lab: storage error, given up after %d tries (run %lld): %s\n", job.attempts,
+               static_cast<long long>(job.run_id), config::excerpt(error, 400).c_str());
+  if (job.kind != StoreJob::Kind::chunk) return;
+  {
+    std::lock_guard lock(queue_mutex_);
+    broken_runs_.insert(job.run_id);
+  }
+  if (auto s = job.session.lock()) {
+    std::lock_guard lock(s->mutex_);
+    if (s->storage_fault_.empty())
+      s->storage_fault_ = "storage: the trace from sample " + std::to_string(job.first_sample) +
+                          " could not be stored (" + config::excerpt(error, 200) + "); the run ends here";
+  }
 }
 
 void SessionManager::writer_loop() {
@@ -612,30 +863,63 @@ void SessionManager::writer_loop() {
   // Everything queued goes to the store in one transaction (Store::write_batch): a round of
   // flushes of 500 sessions is one commit, not a thousand.
   constexpr size_t kMaxBatch = 1024;
-  std::vector<Store::WriteJob> batch;
+  std::vector<StoreJob> batch;
+  std::vector<Store::WriteJob> calls;
+  std::vector<std::string> errors;
   std::unique_lock lock(queue_mutex_);
   for (;;) {
     queue_cv_.wait(lock, [&] { return writer_stop_ || !queue_.empty(); });
     if (queue_.empty() && writer_stop_) return;
     batch.clear();
+    std::int64_t batch_bytes = 0;
     while (!queue_.empty() && batch.size() < kMaxBatch) {
-      batch.push_back(std::move(queue_.front()));
+      StoreJob job = std::move(queue_.front());
       queue_.pop_front();
       --metrics_.store_queue;
+      batch_bytes += static_cast<std::int64_t>(job.bytes);
+      // Later chunks and progress of a run that lost a chunk would fail the continuity check:
+      // they are dropped (the session has been ended as a fault); its changes and finish stay.
+      if ((job.kind == StoreJob::Kind::chunk || job.kind == StoreJob::Kind::progress) && broken_runs_.count(job.run_id))
+        continue;
+      batch.push_back(std::move(job));
     }
     writer_busy_ = true;
     lock.unlock();
+    calls.clear();
+    for (auto& j : batch) calls.push_back(j.run);
+    errors.assign(batch.size(), std::string());
     try {
-      store_.write_batch(batch, [&](size_t, const std::exception& e) {
-        ++metrics_.store_errors;
-        std::fprintf(stderr, "maglev-lab: storage error: %s\n", e.what());
-      });
+      store_.write_batch(calls, [&](size_t i, const std::exception& e) { errors[i] = e.what(); });
     } catch (const std::exception& e) {
-      metrics_.store_errors += static_cast<long>(batch.size());
-      std::fprintf(stderr, "maglev-lab: storage error: %s\n", e.what());
+      for (auto& err : errors) err = e.what();
     }
+    // Failed jobs go back to the front of the queue, in their order (chunk n before n + 1), to be
+    // tried again after a short pause; those that failed every try are given up.
+    std::vector<StoreJob> retry;
+    bool any_failed = false;
+    for (size_t i = 0; i < batch.size(); ++i) {
+      if (errors[i].empty()) continue;
+      any_failed = true;
+      ++batch[i].attempts;
+      if (batch[i].attempts < kWriteAttempts) {
+        ++metrics_.store_retries;
+        retry.push_back(std::move(batch[i]));
+      } else {
+        job_failed(batch[i], errors[i]);
+      }
+    }
+    if (any_failed) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     batch.clear();   // the jobs' chunks are freed here, not under the queue's lock
+    calls.clear();
     lock.lock();
+    std::int64_t retry_bytes = 0;
+    for (auto it = retry.rbegin(); it != retry.rend(); ++it) {
+      retry_bytes += static_cast<std::int64_t>(it->bytes);
+      queue_.push_front(std::move(*it));
+      ++metrics_.store_queue;
+    }
+    queue_bytes_ -= batch_bytes - retry_bytes;
+    metrics_.store_queue_bytes = queue_bytes_.load();
     writer_busy_ = false;
     if (queue_.empty()) drained_cv_.notify_all();
   }

@@ -402,6 +402,16 @@ class SqliteCourseStore final : public CourseStore {
     });
   }
 
+  std::int64_t count_pending_submissions(std::int64_t student_id) override {
+    return guarded("count_pending_submissions", [&] {
+      std::lock_guard lock(rm_);
+      auto s = r_.cached("SELECT count(*) FROM submissions WHERE student_id = ? AND status IN ('queued', 'grading')");
+      s->bind(1, student_id);
+      s->step();
+      return s->int64(0);
+    });
+  }
+
   std::optional<SubmissionRecord> get_submission(std::int64_t id) override {
     return guarded("get_submission " + std::to_string(id), [&]() -> std::optional<SubmissionRecord> {
       std::lock_guard lock(rm_);

@@ -554,9 +554,14 @@ class SqliteStore final : public Store {
     guarded("set_password_hash of user " + std::to_string(user_id), [&] {
       std::lock_guard lock(writer_->mutex);
       Database& db = writer_->db;
-      auto s = db.cached("UPDATE users SET password_hash = ? WHERE id = ?");
-      s->bind(1, password_hash).bind(2, user_id).run();
+      Transaction tx(db);
+      {
+        auto s = db.cached("UPDATE users SET password_hash = ? WHERE id = ?");
+        s->bind(1, password_hash).bind(2, user_id).run();
+      }
       if (db.changes() == 0) throw StoreError("no such user");
+      db.cached("DELETE FROM tokens WHERE user_id = ?")->bind(1, user_id).run();
+      tx.commit();
     });
   }
 
@@ -581,32 +586,95 @@ class SqliteStore final : public Store {
 
   // -- tokens ---------------------------------------------------------------------------------
 
-  void create_token(const std::string& token_hash, const Token& token) override {
-    guarded("create_token for user " + std::to_string(token.user_id), [&] {
+  std::int64_t create_token(const std::string& token_hash, const Token& token) override {
+    return guarded("create_token for user " + std::to_string(token.user_id), [&] {
       if (token_hash.empty()) throw StoreError("the token hash is empty");
       std::lock_guard lock(writer_->mutex);
       Database& db = writer_->db;
-      auto s = db.cached("INSERT INTO tokens (hash, user_id, kind, expires_at_ms) VALUES (?, ?, ?, ?)");
-      s->bind(1, token_hash).bind(2, token.user_id).bind(3, token.kind).bind(4, token.expires_at_ms);
+      auto s = db.cached(
+          "INSERT INTO tokens (hash, user_id, kind, created_at_ms, expires_at_ms) VALUES (?, ?, ?, ?, ?)");
+      s->bind(1, token_hash).bind(2, token.user_id).bind(3, token.kind).bind(4, token.created_at_ms);
+      s->bind(5, token.expires_at_ms);
       try {
         s->run();
       } catch (const StoreError&) {
         const int code = db.extended_errcode();
-        if (code == SQLITE_CONSTRAINT_PRIMARYKEY) throw StoreError("a token with that hash exists");
+        if (code == SQLITE_CONSTRAINT_UNIQUE) throw StoreError("a token with that hash exists");
         if (code == SQLITE_CONSTRAINT_FOREIGNKEY) throw StoreError("no such user");
         throw;
       }
+      return db.last_insert_rowid();
     });
+  }
+
+  static Token read_token(Statement& s) {
+    Token t;
+    t.user_id = s.int64(0);
+    t.kind = s.text(1);
+    t.expires_at_ms = s.int64(2);
+    t.created_at_ms = s.int64(3);
+    t.id = s.int64(4);
+    return t;
   }
 
   std::optional<Token> find_token(const std::string& token_hash, std::int64_t now_ms) override {
     return guarded("find_token", [&]() -> std::optional<Token> {
       std::lock_guard lock(reader_->mutex);
       auto s = reader_->db.cached(
-          "SELECT user_id, kind, expires_at_ms FROM tokens WHERE hash = ? AND expires_at_ms > ?");
+          "SELECT user_id, kind, expires_at_ms, created_at_ms, id FROM tokens WHERE hash = ? AND expires_at_ms > ?");
       s->bind(1, token_hash).bind(2, now_ms);
       if (!s->step()) return std::nullopt;
-      return Token{s->int64(0), s->text(1), s->int64(2)};
+      return read_token(*s);
+    });
+  }
+
+  std::vector<Token> list_tokens(std::int64_t user_id, std::int64_t now_ms) override {
+    return guarded("list_tokens of user " + std::to_string(user_id), [&] {
+      std::lock_guard lock(reader_->mutex);
+      auto s = reader_->db.cached(
+          "SELECT user_id, kind, expires_at_ms, created_at_ms, id FROM tokens WHERE user_id = ? AND expires_at_ms > ? "
+          "ORDER BY id DESC");
+      s->bind(1, user_id).bind(2, now_ms);
+      std::vector<Token> out;
+      while (s->step()) out.push_back(read_token(*s));
+      return out;
+    });
+  }
+
+  bool delete_user_token(std::int64_t user_id, std::int64_t token_id) override {
+    return guarded("delete_user_token " + std::to_string(token_id), [&] {
+      std::lock_guard lock(writer_->mutex);
+      writer_->db.cached("DELETE FROM tokens WHERE id = ? AND user_id = ?")->bind(1, token_id).bind(2, user_id).run();
+      return writer_->db.changes() > 0;
+    });
+  }
+
+  int delete_user_tokens(std::int64_t user_id) override {
+    return guarded("delete_user_tokens of user " + std::to_string(user_id), [&] {
+      std::lock_guard lock(writer_->mutex);
+      writer_->db.cached("DELETE FROM tokens WHERE user_id = ?")->bind(1, user_id).run();
+      return writer_->db.changes();
+    });
+  }
+
+  std::int64_t count_tokens(std::int64_t user_id, const std::string& kind, std::int64_t now_ms) override {
+    return guarded("count_tokens of user " + std::to_string(user_id), [&] {
+      std::lock_guard lock(reader_->mutex);
+      auto s = reader_->db.cached("SELECT count(*) FROM tokens WHERE user_id = ? AND kind = ? AND expires_at_ms > ?");
+      s->bind(1, user_id).bind(2, kind).bind(3, now_ms);
+      s->step();
+      return s->int64(0);
+    });
+  }
+
+  int trim_tokens(std::int64_t user_id, const std::string& kind, std::int64_t keep, std::int64_t now_ms) override {
+    return guarded("trim_tokens of user " + std::to_string(user_id), [&] {
+      std::lock_guard lock(writer_->mutex);
+      auto s = writer_->db.cached(
+          "DELETE FROM tokens WHERE id IN (SELECT id FROM tokens WHERE user_id = ? AND kind = ? AND expires_at_ms > ? "
+          "ORDER BY id DESC LIMIT -1 OFFSET ?)");
+      s->bind(1, user_id).bind(2, kind).bind(3, now_ms).bind(4, std::max<std::int64_t>(0, keep)).run();
+      return writer_->db.changes();
     });
   }
 
@@ -678,8 +746,8 @@ class SqliteStore final : public Store {
       Database& db = writer_->db;
       auto s = db.cached(
           "INSERT INTO runs (owner_id, document, preset, controller_type, rig, sample_time_s, "
-          "samples_planned, columns, column_count, started_at_ms, software_version) "
-          "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+          "samples_planned, columns, column_count, started_at_ms, software_version, stored_bytes) "
+          "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
       s->bind(1, start.owner_id)
           .bind(2, document)
           .bind(3, start.preset)
@@ -690,7 +758,8 @@ class SqliteStore final : public Store {
           .bind(8, columns)
           .bind(9, static_cast<std::int64_t>(start.columns.size()))
           .bind(10, start.started_at_ms)
-          .bind(11, start.software_version);
+          .bind(11, start.software_version)
+          .bind(12, static_cast<std::int64_t>(document.size()));
       try {
         s->run();
       } catch (const StoreError&) {
@@ -739,6 +808,10 @@ class SqliteStore final : public Store {
         insert->bind_blob(5, chunk.data);
         insert->run();
       }
+      db.cached("UPDATE runs SET stored_bytes = stored_bytes + ? WHERE id = ?")
+          ->bind(1, static_cast<std::int64_t>(chunk.data.size()))
+          .bind(2, run_id)
+          .run();
       tx.commit();
     });
   }
@@ -891,6 +964,40 @@ class SqliteStore final : public Store {
         out.push_back({s->int64(0), s->int64(1), std::vector<unsigned char>(data.begin(), data.end())});
       }
       return out;
+    });
+  }
+
+  std::optional<TraceChunk> trace_chunk(std::int64_t run_id, std::int64_t chunk_index) override {
+    return guarded("trace chunk " + std::to_string(chunk_index) + " of run " + std::to_string(run_id),
+                   [&]() -> std::optional<TraceChunk> {
+                     std::lock_guard lock(reader_->mutex);
+                     auto s = reader_->db.cached(
+                         "SELECT first_sample, sample_count, data FROM trace_chunks WHERE run_id = ? AND chunk_index = ?");
+                     s->bind(1, run_id).bind(2, chunk_index);
+                     if (!s->step()) return std::nullopt;
+                     const auto data = s->blob(2);
+                     return TraceChunk{s->int64(0), s->int64(1), std::vector<unsigned char>(data.begin(), data.end())};
+                   });
+  }
+
+  TraceExtent trace_extent(std::int64_t run_id) override {
+    return guarded("trace extent of run " + std::to_string(run_id), [&] {
+      std::lock_guard lock(reader_->mutex);
+      auto s = reader_->db.cached(
+          "SELECT count(*), coalesce(sum(sample_count), 0) FROM trace_chunks WHERE run_id = ?");
+      s->bind(1, run_id);
+      s->step();
+      return TraceExtent{s->int64(0), s->int64(1)};
+    });
+  }
+
+  std::int64_t stored_bytes(std::int64_t owner_id) override {
+    return guarded("stored bytes of user " + std::to_string(owner_id), [&] {
+      std::lock_guard lock(reader_->mutex);
+      auto s = reader_->db.cached("SELECT coalesce(sum(stored_bytes), 0) FROM runs WHERE owner_id = ?");
+      s->bind(1, owner_id);
+      s->step();
+      return s->int64(0);
     });
   }
 

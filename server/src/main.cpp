@@ -7,9 +7,11 @@
 
 #include "maglev/config/design.h"
 #include "maglev/config/experiment.h"
+#include "maglev/config/json_text.h"
 
 #include <cstdio>
 #include <fstream>
+#include <sstream>
 #include <iostream>
 #include <string>
 
@@ -62,8 +64,10 @@ bool read_json(const std::string& path, nlohmann::json& out) {
     in = &file;
   }
   try {
-    out = nlohmann::json::parse(*in);
-  } catch (const nlohmann::json::parse_error& e) {
+    std::stringstream text;
+    text << in->rdbuf();
+    out = maglev::config::parse_json_text(text.str());
+  } catch (const maglev::config::JsonTextError& e) {
     std::cerr << "maglev-lab: '" << path << "' is not valid JSON: " << e.what() << "\n";
     return false;
   }

@@ -43,24 +43,38 @@ struct Reply {
 
 class HttpClient {
  public:
-  explicit HttpClient(unsigned short port) : port_(port) {}
+  explicit HttpClient(unsigned short port, std::string source_address = "") : port_(port), source_(std::move(source_address)) {}
   std::string cookie;   // "maglev_session=..." once logged in
   std::string bearer;
 
+  // A connection to the server from source_address (another loopback address, 127.0.0.2, stands
+  // in for a second client machine).
+  void connect(beast::tcp_stream& stream) {
+    if (!source_.empty()) {
+      stream.socket().open(tcp::v4());
+      stream.socket().bind(tcp::endpoint(net::ip::make_address(source_), 0));
+    }
+    stream.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port_));
+  }
+
+  // extra headers replace the defaults; an extra "Content-Type" of "" sends none.
   Reply request(http::verb method, const std::string& target, const std::string& body = "",
                 std::map<std::string, std::string> extra = {}) {
     net::io_context ioc;
     beast::tcp_stream stream(ioc);
-    stream.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port_));
+    connect(stream);
     http::request<http::string_body> req{method, target, 11};
     req.set(http::field::host, "127.0.0.1:" + std::to_string(port_));
     if (!cookie.empty()) req.set(http::field::cookie, cookie);
     if (!bearer.empty()) req.set(http::field::authorization, "Bearer " + bearer);
-    for (auto& [k, v] : extra) req.set(k, v);
     if (!body.empty() || method == http::verb::post) {
       req.set(http::field::content_type, "application/json");
       req.body() = body;
       req.prepare_payload();
+    }
+    for (auto& [k, v] : extra) {
+      if (v.empty()) req.erase(k);
+      else req.set(k, v);
     }
     beast::error_code write_error;
     http::write(stream, req, write_error);   // a refused body may be cut short: read the answer anyway
@@ -75,6 +89,26 @@ class HttpClient {
     for (auto& f : res) r.headers[std::string(f.name_string())] = std::string(f.value());
     beast::error_code ec;
     stream.socket().shutdown(tcp::socket::shutdown_both, ec);
+    return r;
+  }
+  // Sends `bytes` as they are and reads one answer (status 0 when the server closed without one).
+  Reply raw(const std::string& bytes) {
+    net::io_context ioc;
+    beast::tcp_stream stream(ioc);
+    connect(stream);
+    stream.expires_after(std::chrono::seconds(30));
+    beast::error_code ec;
+    net::write(stream, net::buffer(bytes), ec);   // the server may answer (and close) before it has read it all
+    beast::flat_buffer buffer;
+    http::response_parser<http::string_body> parser;
+    parser.body_limit(1ull << 30);
+    http::read(stream, buffer, parser, ec);
+    Reply r;
+    if (ec && !parser.is_header_done()) return r;
+    auto res = parser.release();
+    r.status = static_cast<int>(res.result_int());
+    r.body = res.body();
+    for (auto& f : res) r.headers[std::string(f.name_string())] = std::string(f.value());
     return r;
   }
   Reply get(const std::string& t) { return request(http::verb::get, t); }
@@ -92,6 +126,7 @@ class HttpClient {
 
  private:
   unsigned short port_;
+  std::string source_;
 };
 
 // A WebSocket viewer of one session: collects the hello, the event messages and every sample.
@@ -179,14 +214,15 @@ class Viewer {
 // A LabServer on a free loopback port with a fresh database in a temp folder.
 class RunningServer {
  public:
-  explicit RunningServer(maglev::server::ServerOptions o = {}) {
+  // minimal_hashing: argon2id at its minimal cost (fast tests); false keeps o.password_cost.
+  explicit RunningServer(maglev::server::ServerOptions o = {}, bool minimal_hashing = true) {
     char tmpl[] = "/tmp/maglev-server-test-XXXXXX";
     dir_ = mkdtemp(tmpl);
     o.address = "127.0.0.1";
     o.port = 0;
     if (o.database == maglev::server::ServerOptions{}.database) o.database = dir_ + "/lab.sqlite";
     o.migrations = migrations_dir();
-    o.password_cost = "minimal";
+    if (minimal_hashing) o.password_cost = "minimal";
     o.demo_accounts = false;
     o.web_root = dir_ + "/web";
     options = o;

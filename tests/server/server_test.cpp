@@ -346,12 +346,14 @@ TEST_F(ServerTest, AccessRulesAndLimits) {
   Viewer own(server->port(), ids[0], ana.cookie, "http://127.0.0.1:" + std::to_string(server->port()));
   EXPECT_FALSE(own.handshake_error()) << own.handshake_error().message();
 
-  // login attempts per minute
+  // failed sign-ins past the free ones make the next try wait (429 with Retry-After), even with
+  // the right password; security_test.cpp has the rest of the throttling
   HttpClient guess(server->port());
-  int limited = 0;
-  for (int i = 0; i < server->options.login_attempts_per_minute + 2; ++i)
-    if (guess.login("ben", "guess-" + std::to_string(i)).status == 429) ++limited;
-  EXPECT_EQ(limited, 2);
+  for (int i = 0; i <= server->options.login_free_failures; ++i)
+    EXPECT_EQ(guess.login("ben", "guess-" + std::to_string(i)).status, 401) << i;
+  auto limited = guess.login("ben", "ben-password");
+  EXPECT_EQ(limited.status, 429) << limited.body;
+  EXPECT_EQ(limited.headers["Retry-After"], "1");
 }
 
 // A viewer that stops reading gets frames dropped (counted) and slows neither the session nor

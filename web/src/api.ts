@@ -14,10 +14,12 @@ export class ApiError extends Error {
 
 export async function api<T = any>(method: string, url: string, body?: unknown): Promise<T> {
   const init: RequestInit = { method, credentials: 'same-origin', headers: {} };
-  if (body !== undefined) {
+  // The server carries out a state-changing request only when it says application/json (its
+  // CSRF defence, docs/security.md), with or without a body.
+  if (body !== undefined || (method !== 'GET' && method !== 'HEAD')) {
     (init.headers as Record<string, string>)['Content-Type'] = 'application/json';
-    init.body = JSON.stringify(body);
   }
+  if (body !== undefined) init.body = JSON.stringify(body);
   let res: Response;
   try {
     res = await fetch(url, init);

@@ -223,8 +223,11 @@ export async function overlayRuns(d: HTMLElement, ids: number[], plots: uPlot[],
   const tb = d.querySelector('.overlay-legend tbody')!;
   runs.forEach((r, i) => {
     const tr = el('tr');
-    tr.innerHTML = `<td><span class="swatch" style="background:${PALETTE[i % PALETTE.length]}"></span>#${r.id}</td><td>${esc(r.preset)}</td><td>${esc(r.controller_type)}</td>
+    tr.innerHTML = `<td><span class="swatch"></span>#${r.id}</td><td>${esc(r.preset)}</td><td>${esc(r.controller_type)}</td>
       <td class="num">${metricText('rmse_m', r.metrics?.rmse_m ?? null)}</td><td class="num">${metricText('iae', r.metrics?.iae ?? null)}</td><td class="num">${metricText('overshoot_pct', r.metrics?.overshoot_pct ?? null)}</td>`;
+    // through the CSSOM, not a style attribute: the page's Content-Security-Policy has no
+    // 'unsafe-inline' for styles (docs/security.md)
+    (tr.querySelector('.swatch') as HTMLElement).style.background = PALETTE[i % PALETTE.length];
     tb.append(tr);
   });
   // a common time grid: the finest sample time, at most 200 000 points

@@ -2,6 +2,7 @@
 #include "json_reader.h"
 
 #include "maglev/config/experiment.h"
+#include "maglev/config/json_text.h"
 
 #include <random>
 
@@ -59,18 +60,14 @@ void apply_overrides(const json& overrides, const std::string& path, ctl::Nomina
 }
 }  // namespace
 
+// The issues are bounded (count and lengths, bounded_issues) before anything is made of them:
+// a refusal never echoes more than a short prefix of what it refused.
 ConfigError::ConfigError(std::vector<ConfigIssue> issues)
-    : std::runtime_error(summary(issues)), issues_(std::move(issues)) {}
-
-json ConfigError::to_json() const {
-  json list = json::array();
-  for (const auto& i : issues_) {
-    json v = nullptr;
-    if (!i.value.empty()) v = json::parse(i.value, nullptr, false);
-    list.push_back({{"path", i.path}, {"value", v}, {"message", i.message}});
-  }
-  return {{"error", what()}, {"issues", list}};
+    : std::runtime_error(""), issues_(bounded_issues(std::move(issues))) {
+  static_cast<std::runtime_error&>(*this) = std::runtime_error(summary(issues_));
 }
+
+json ConfigError::to_json() const { return {{"error", what()}, {"issues", issues_json(issues_)}}; }
 
 Experiment parse_experiment(const json& document, const ParseOptions& options) {
   Issues issues;

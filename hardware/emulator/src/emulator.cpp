@@ -3,6 +3,7 @@
 #include "maglev/rig/emulator.h"
 
 #include "maglev/config/experiment.h"
+#include "maglev/config/json_text.h"
 #include "maglev/rig/termios_speed.h"
 #include "maglev/sim/simulated_rig.h"
 
@@ -654,8 +655,8 @@ EmulatorOptions parse_emulator_arguments(int argc, const char* const* argv) {
       std::stringstream ss;
       ss << in.rdbuf();
       try {
-        o.document = json::parse(ss.str());
-      } catch (const json::parse_error& e) {
+        o.document = config::parse_json_text(ss.str());
+      } catch (const config::JsonTextError& e) {
         fail(std::string("--document: ") + v + " is not JSON: " + e.what());
       }
     } else if (a == "--rig-id") o.rig_id = v;

@@ -1,6 +1,7 @@
 // The rig config file (rig_config.h).
 #include "maglev/rig/rig_config.h"
 
+#include "maglev/config/json_text.h"
 #include "maglev/control/nominal_model.h"
 
 #include <algorithm>
@@ -174,17 +175,11 @@ std::string summary(const std::vector<ConfigIssue>& issues) {
 }  // namespace
 
 RigConfigError::RigConfigError(std::vector<ConfigIssue> issues)
-    : std::runtime_error(summary(issues)), issues_(std::move(issues)) {}
-
-json RigConfigError::to_json() const {
-  json list = json::array();
-  for (const auto& i : issues_) {
-    json v = nullptr;
-    if (!i.value.empty()) v = json::parse(i.value, nullptr, false);
-    list.push_back({{"path", i.path}, {"value", v}, {"message", i.message}});
-  }
-  return {{"error", what()}, {"issues", list}};
+    : std::runtime_error(""), issues_(config::bounded_issues(std::move(issues))) {
+  static_cast<std::runtime_error&>(*this) = std::runtime_error(summary(issues_));
 }
+
+json RigConfigError::to_json() const { return {{"error", what()}, {"issues", config::issues_json(issues_)}}; }
 
 std::span<const unsigned> baud_rates() { return kBaudRates; }
 
@@ -234,8 +229,8 @@ std::vector<RigConfig> load_rig_config(const std::string& path) {
   ss << in.rdbuf();
   json doc;
   try {
-    doc = json::parse(ss.str());
-  } catch (const json::parse_error& e) {
+    doc = config::parse_json_text(ss.str());
+  } catch (const config::JsonTextError& e) {
     throw RigConfigError({{"", "", "the rig config file " + path + " is not JSON: " + e.what()}});
   }
   return parse_rig_config(doc);

@@ -231,6 +231,7 @@ control::Measurement RigPlant::start() {
   running_ = true;
   seq_ = 0;
   samples_ = commands_ = saturations_ = ignored_ = 0;
+  limited_pending_ = false;
   last_command_ = control::kNaN;
   latencies_.clear();
   write_times_.clear();
@@ -243,31 +244,45 @@ control::Measurement RigPlant::start() {
   return measurement_of(s);
 }
 
-control::Measurement RigPlant::apply(double command) {
-  if (fault_) throw *fault_;
-  if (!running_) throw RigFault(RigFaultKind::protocol, "rig " + config_.id + ": apply() without a running start()");
+double RigPlant::clamp(double command, bool* clamped) const {
   double u = command;
-  bool clamped = false;
+  *clamped = false;
   if (!std::isfinite(u)) {
     u = std::isnan(last_command_) ? std::clamp(0.0, hello_.command_min, hello_.command_max) : last_command_;
-    clamped = true;
+    *clamped = true;
   }
   if (u < hello_.command_min) {
     u = hello_.command_min;
-    clamped = true;
+    *clamped = true;
   } else if (u > hello_.command_max) {
     u = hello_.command_max;
-    clamped = true;
+    *clamped = true;
   }
   if (hello_.command_rate_max > 0 && !std::isnan(last_command_)) {
     const double step = hello_.command_rate_max * Ts_;
     const double v = std::clamp(u, last_command_ - step, last_command_ + step);
     if (v != u) {
       u = v;
-      clamped = true;
+      *clamped = true;
     }
   }
-  if (clamped) ++saturations_;
+  // What goes on the wire is a float: the recorded command is that value.
+  return static_cast<double>(static_cast<float>(u));
+}
+
+double RigPlant::limit_command(double command, bool* limited) {
+  const double u = clamp(command, limited);
+  limited_pending_ = *limited;
+  return u;
+}
+
+control::Measurement RigPlant::apply(double command) {
+  if (fault_) throw *fault_;
+  if (!running_) throw RigFault(RigFaultKind::protocol, "rig " + config_.id + ": apply() without a running start()");
+  bool clamped = false;
+  const double u = clamp(command, &clamped);
+  if (clamped || limited_pending_) ++saturations_;
+  limited_pending_ = false;
   rig_message m{};
   m.type = RIG_MSG_COMMAND;
   m.u.command.seq = seq_;

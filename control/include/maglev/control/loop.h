@@ -48,6 +48,8 @@ class Trace {
   std::span<const double> column(std::string_view name) const;
   bool has_column(std::string_view name) const;
   void reserve(size_t rows);
+  // Frees the rows (the block goes back to the pool); the names stay. rows() is 0 after.
+  void release_storage() noexcept;
   // Appends one row of columns() values. Allocates nothing while rows() < the reserved size.
   void append(std::span<const double> row);
   // The columns compute_metrics reads.
@@ -75,9 +77,14 @@ class Loop {
   // The loop keeps references to plant, controller and reference: they must outlive it.
   Loop(Plant& plant, Controller& controller, const Reference& reference, double duration_s);
 
+  // Reserves the whole trace (a row per sample) once; start() does it too. A server reserves a
+  // session's trace as soon as it admits it, before the plant is started.
+  void reserve();
   // Starts the plant, resets the controller, and reserves the whole trace.
   void start();
-  // One sample. Returns false (and does nothing) once every sample has been taken.
+  // One sample: the controller's command, limited by the plant (Plant::limit_command), is
+  // recorded with the sample (saturated when the controller or the plant limited it) and held
+  // for one sample. Returns false (and does nothing) once every sample has been taken.
   bool step();
   // start() and step() to the end.
   void run();
@@ -95,6 +102,9 @@ class Loop {
   long samples_total() const { return samples_; }
   double sample_time_s() const { return Ts_; }
   const Trace& trace() const { return trace_; }
+  // Frees the recorded trace once nothing reads it any more (a server session that has ended
+  // and stored it). Not to be stepped afterwards.
+  void release_trace() noexcept { trace_.release_storage(); }
   // Metrics of the recorded trace, with the plant's event counts.
   Metrics metrics(const MetricsOptions& options = {}) const;
 
@@ -106,6 +116,7 @@ class Loop {
   long samples_;
   long k_ = 0;
   bool started_ = false;
+  bool reserved_ = false;
   Measurement meas_{};
   Trace trace_;
   std::vector<double> row_;

@@ -26,6 +26,13 @@ class Plant {
   virtual double sample_time_s() const = 0;
   // Begins a run at t = 0 and returns the first measurement.
   virtual Measurement start() = 0;
+  // What the plant will apply for `command`: a physical rig clamps it to its own range and rate
+  // limit, and sets *limited when it did. The Loop records this value (and counts the clamp as
+  // saturation) and then applies it. The simulated plants apply what they are given.
+  virtual double limit_command(double command, bool* limited) {
+    *limited = false;
+    return command;
+  }
   // Holds `command` (input unit) for one sample and returns the measurement at the next sample.
   virtual Measurement apply(double command) = 0;
   // The true state at the current sample; empty when unknown.

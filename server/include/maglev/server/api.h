@@ -5,6 +5,7 @@
 #pragma once
 
 #include "maglev/server/auth.h"
+#include "maglev/server/client_address.h"
 #include "maglev/server/options.h"
 #include "maglev/server/server_metrics.h"
 #include "maglev/server/session_manager.h"
@@ -12,6 +13,7 @@
 
 #include <boost/beast/http.hpp>
 
+#include <atomic>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -27,13 +29,35 @@ using Request = http::request<http::string_body>;
 using Response = http::response<http::string_body>;
 
 struct RequestContext {
-  std::string client;   // client address, for login rate limits and logs
+  std::string peer;     // the connection's remote address (the client, or a reverse proxy)
 };
 
 struct Route {
   http::verb method;
   std::string pattern;  // "/api/runs/{id}"; segments in braces match one path segment
   std::string summary;
+  // Exempt from the CSRF checks of state-changing requests (JSON only, same origin): for a
+  // route that a foreign site posts to by design (an LMS launch). None is, today.
+  bool cross_site = false;
+};
+
+// A long answer produced piece by piece (a trace export): the network layer writes the head
+// with chunked transfer encoding, then asks for each next piece on a handler thread once the
+// previous one is written, so that memory stays flat whatever the length, and a long export
+// holds a handler thread only a piece at a time.
+class BodySource {
+ public:
+  virtual ~BodySource() = default;
+  // Appends the next piece (about 256 KiB at most) to `out`; false when there is none left.
+  // Throws (a storage error): the answer is then cut off, which the client sees as an error.
+  virtual bool next(std::string& out) = 0;
+};
+
+struct Answer {
+  Answer() = default;
+  Answer(Response r) : response(std::move(r)) {}   // NOLINT: every plain answer is one
+  Response response;                    // the whole answer, or the head of a streamed one
+  std::unique_ptr<BodySource> stream;   // set: the body comes from here
 };
 
 // The OpenAPI 3 document of the whole API (compiled in from server/openapi.json).
@@ -48,11 +72,23 @@ class App {
   // woken). Without one, jobs stay queued until a runner starts.
   void set_grading_jobs(GradingJobs* jobs) { grading_jobs_ = jobs; }
 
+  // Answers a request. Never throws: an error of any kind becomes a JSON error answer (an
+  // unexpected one a logged 500), and every answer carries the security headers.
+  Answer respond(const Request& request, const RequestContext& context);
+  // respond() with a streamed body collected into the answer (tests, fuzzing).
   Response handle(const Request& request, const RequestContext& context);
 
   // A WebSocket upgrade of GET /api/sessions/{id}/stream: checks the token and the Origin
-  // header and the caller's right to watch. Returns the session, or sets *refusal.
-  std::shared_ptr<LabSession> authorize_stream(const Request& request, Response* refusal);
+  // header, the caller's right to watch and the session's viewer cap. Returns the session, or
+  // sets *refusal.
+  std::shared_ptr<LabSession> authorize_stream(const Request& request, const RequestContext& context,
+                                               Response* refusal);
+
+  // The headers every answer carries (Content-Security-Policy, Referrer-Policy, ...); also for
+  // the answers the network layer makes itself (413, 414, 431).
+  void add_security_headers(Response& response) const;
+  // Who sent the request (behind trusted proxies: client_address.h).
+  ClientInfo client_of(const Request& request, const RequestContext& context) const;
 
   // The physical rigs (null on a server without any): rig routes answer 404 "no physical rig".
   void set_rigs(RigManager* rigs) { rigs_ = rigs; }
@@ -67,18 +103,29 @@ class App {
 
  private:
   struct Call;
-  Response dispatch(Call& call);
+  Answer dispatch(Call& call);
   // Courses, assignments, submissions and grades (course_api.cpp); the physical rigs and their
   // queue (rig_api.cpp). Each answers the routes it owns and returns nothing for the others.
   std::optional<Response> dispatch_courses(Call& call);
   std::optional<Response> dispatch_rigs(Call& call);
-  std::optional<User> authenticate(const Request& request);
+  // The signed-in user of a token (Bearer header first, then the session cookie).
+  void authenticate(Call& call);
+  // The CSRF defence of a state-changing request that is not Bearer-authenticated
+  // (docs/security.md): application/json (415) and a same-origin Origin or Sec-Fetch-Site (403).
+  void check_cross_site(const Call& call) const;
+  // Whether an Origin header value is this server's own (or an allowed one).
+  bool origin_allowed(const Request& request, const ClientInfo& client, std::string_view origin) const;
+  Response sign_in(Call& call, bool cookie);
 
   Store& store_;
   SessionManager& sessions_;
   ServerOptions options_;
   ServerMetrics& metrics_;
-  LoginLimiter login_limiter_;
+  TrustedProxies proxies_;
+  FailureThrottle sign_in_throttle_;
+  FailureThrottle join_throttle_{20000};
+  std::atomic<int> replays_running_{0};
+  std::string security_policy_;        // the Content-Security-Policy header's value
   RigManager* rigs_ = nullptr;
   GradingJobs* grading_jobs_ = nullptr;
 };

@@ -5,9 +5,10 @@
 
 #include <chrono>
 #include <cstdint>
-#include <map>
+#include <cstddef>
 #include <mutex>
 #include <string>
+#include <unordered_map>
 
 namespace maglev::server {
 
@@ -30,23 +31,44 @@ std::string check_password_rules(const std::string& password);
 // Accepted usernames: 1..64 of [A-Za-z0-9._@-]. Returns "" or what is wrong.
 std::string check_username_rules(const std::string& username);
 
-// Failed sign-in attempts per key (a user name, or a client address) in a fixed one-minute
-// window: a key with `limit` failures in its window is refused until the window ends.
-// Successful sign-ins do not count, so a class behind one NAT address can sign in at once.
-class LoginLimiter {
+// A dummy argon2id check at the given cost, for a sign-in with an unknown user name: it takes as
+// long as a real one, so the answer's timing does not tell which names exist.
+void verify_dummy_password(const std::string& password, HashCost cost);
+
+// Growing delays after failures, per key (OWASP Authentication Cheat Sheet, "Protect against
+// automated attacks"): the first `free_failures` failures of a key cost nothing; after that each
+// failure makes the next try wait, 1 s, then twice as long each time, up to max_delay_s. A try
+// while a key waits is refused by the caller (429 with Retry-After: wait_s) without being
+// counted and without anything slept. A key's failures are forgotten max_delay_s after its last
+// failure, and a success forgets them at once (succeeded). The table holds at most max_keys keys:
+// expired ones go first, then the tenth that failed longest ago, so memory stays bounded under a
+// flood of keys. Thread-safe. The time is passed in, so that it is tested without clocks.
+class FailureThrottle {
  public:
-  explicit LoginLimiter(int failures_per_minute) : limit_(failures_per_minute) {}
-  bool blocked(const std::string& key, std::chrono::steady_clock::time_point now, int limit_factor = 1);
-  void failed(const std::string& key, std::chrono::steady_clock::time_point now);
+  using clock = std::chrono::steady_clock;
+  struct Policy {
+    int free_failures = 5;
+    double max_delay_s = 900.0;
+  };
+  explicit FailureThrottle(std::size_t max_keys = 100000) : max_keys_(max_keys) {}
+  // Seconds until `key` may try again (0: now).
+  double wait_s(const std::string& key, clock::time_point now);
+  void failed(const std::string& key, const Policy& policy, clock::time_point now);
+  void succeeded(const std::string& key);
+  std::size_t size() const;
 
  private:
-  struct Window {
-    std::chrono::steady_clock::time_point start;
-    int count = 0;
+  struct Entry {
+    int failures = 0;
+    clock::time_point last_failure{};
+    clock::time_point blocked_until{};
+    clock::time_point forget_at{};
   };
-  int limit_;
-  std::mutex mutex_;
-  std::map<std::string, Window> windows_;
+  void sweep(clock::time_point now);   // with mutex_ held
+  std::size_t max_keys_;
+  mutable std::mutex mutex_;
+  std::unordered_map<std::string, Entry> entries_;
+  clock::time_point next_sweep_{};
 };
 
 }  // namespace maglev::server

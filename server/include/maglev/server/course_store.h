@@ -152,6 +152,8 @@ class CourseStore {
   // transaction; nullopt when attempt_limit attempts exist already.
   virtual std::optional<SubmissionCreated> create_submission(const NewSubmission& s) = 0;
   virtual std::int64_t count_attempts(std::int64_t assignment_id, std::int64_t student_id) = 0;
+  // The student's submissions (any assignment) queued or being graded.
+  virtual std::int64_t count_pending_submissions(std::int64_t student_id) = 0;
   virtual std::optional<SubmissionRecord> get_submission(std::int64_t id) = 0;
   // Latest first; one student's only when student_id is set.
   virtual std::vector<SubmissionRecord> list_submissions(std::int64_t assignment_id,

@@ -15,13 +15,22 @@
 
 namespace maglev::server {
 
+// A live change validated and built, not yet in effect (LiveRun::prepare_change): what the run
+// records, and the new reference or controller.
+struct PreparedChange {
+  nlohmann::json recorded;   // {"kind": "reference", "reference": ...} or {"kind": "controller", ...}
+  std::unique_ptr<control::Reference> reference;
+  std::unique_ptr<control::Controller> controller;
+};
+
 class LiveRun {
  public:
-  // Parses the document (throws config::ConfigError) and builds the simulated rig and the loop;
-  // the loop is started (the first measurement taken) but no sample is stepped.
+  // Parses the document (throws config::ConfigError) and builds the simulated rig and the loop.
+  // Nothing is reserved or started: the session reserves the trace once it is admitted
+  // (loop().reserve()), and the first step starts the loop.
   LiveRun(const nlohmann::json& document, const config::ParseOptions& options);
   // The same on another plant (a physical rig's driver), built from the parsed experiment by
-  // make_plant. The loop is not started: whoever owns the plant's device calls loop().start().
+  // make_plant. Whoever owns the plant's device calls loop().start().
   LiveRun(const nlohmann::json& document, const config::ParseOptions& options,
           const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant);
 
@@ -40,6 +49,15 @@ class LiveRun {
   //   {"kind": "reference", "reference": <expanded>} or {"kind": "controller", "controller": <expanded>}.
   nlohmann::json apply_change(const nlohmann::json& change);
 
+  // The two halves of apply_change, for a session whose loop runs on another thread (a rig's):
+  // prepare_change validates and builds the change as from sample `at_sample` (the reference's
+  // travel check starts there), on top of the changes prepared before it; it touches neither the
+  // loop nor the plant. install_change puts it into effect from the loop's next sample, on the
+  // thread that steps the loop. Changes are installed in the order they were prepared.
+  PreparedChange prepare_change(const nlohmann::json& change, long at_sample);
+  void install_change(PreparedChange&& change);
+
+  // What is in effect now.
   const nlohmann::json& current_reference() const { return reference_json_; }
   const nlohmann::json& current_controller() const { return controller_json_; }
 
@@ -49,7 +67,8 @@ class LiveRun {
   std::unique_ptr<control::Loop> loop_;
   std::unique_ptr<control::Reference> reference_;     // after a change (else the experiment's)
   std::unique_ptr<control::Controller> controller_;   // after a change
-  nlohmann::json reference_json_, controller_json_;
+  nlohmann::json reference_json_, controller_json_;     // in effect
+  nlohmann::json accepted_reference_, accepted_controller_;   // after the last prepared change
 };
 
 // Re-runs a stored run in batch: the document with each recorded change applied at its sample,

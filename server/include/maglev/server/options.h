@@ -30,7 +30,31 @@ struct ServerOptions {
   int max_sessions_total = 1000;
   double max_session_s = 600.0;            // longest real-time session (experiment duration)
   double idle_timeout_s = 300.0;           // a created or paused session with no action is stopped
-  int login_attempts_per_minute = 10;
+  // Sign-in throttling (docs/security.md): failures past the free ones make each further try
+  // wait, twice as long each time up to login_max_delay_s (429 with Retry-After meanwhile).
+  int login_free_failures = 5;             // per (user name, client address)
+  int login_free_failures_per_address = 100;   // per client address (a class behind one NAT)
+  double login_max_delay_s = 900.0;
+  int join_code_free_failures = 10;        // wrong join codes per user before they wait
+  // The real client address and scheme: X-Forwarded-For and X-Forwarded-Proto are believed
+  // only from these peers (comma-separated addresses or CIDR blocks, e.g. "127.0.0.1,10.0.0.0/8").
+  std::string trusted_proxies;
+  std::string frame_ancestors = "'none'";  // the CSP frame-ancestors of every page
+  int max_connections = 2000;              // TCP connections at once (HTTP and WebSocket)
+  std::int64_t max_header_bytes = 16 * 1024;   // request line and headers (431 beyond)
+  std::int64_t max_target_bytes = 8 * 1024;    // request line (414 beyond)
+  // Caps per user and per session (429 beyond).
+  int max_api_tokens_per_user = 20;        // live Bearer tokens
+  int max_sign_ins_per_user = 20;          // live session cookies; a new sign-in ends the oldest
+  int max_viewers_per_session = 8;
+  int max_queued_submissions_per_user = 3; // submissions waiting for (or in) grading
+  // Resources (docs/security.md): samples per run and stored bytes per user (413 beyond), live
+  // trace memory of all sessions (429 beyond), the storage writer's backlog (503 beyond).
+  std::int64_t max_samples_per_run = 1000000;
+  std::int64_t max_live_trace_bytes = std::int64_t{4} << 30;
+  std::int64_t max_user_storage_bytes = std::int64_t{1} << 30;   // 0: no quota
+  std::int64_t store_queue_high_water_bytes = std::int64_t{256} << 20;
+  int max_concurrent_replays = 1;          // replays run at once (the others wait: 429)
   double frame_rate_hz = 50.0;
   int ws_queue_frames = 64;                // frames queued per viewer before frames are dropped
   int ws_send_buffer_bytes = 0;            // SO_SNDBUF of a viewer's socket (0: the system's)

@@ -22,8 +22,11 @@ class ServerMetrics {
   std::atomic<std::int64_t> frames_sent{0};
   std::atomic<std::int64_t> frames_dropped{0};
   std::atomic<std::int64_t> viewers{0};
+  std::atomic<std::int64_t> ws_messages_dropped{0};
   std::atomic<std::int64_t> store_queue{0};
   std::atomic<std::int64_t> store_errors{0};
+  std::atomic<std::int64_t> store_retries{0};
+  std::atomic<std::int64_t> store_queue_bytes{0};
 
   std::string prometheus_text();
 

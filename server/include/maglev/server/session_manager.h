@@ -1,11 +1,20 @@
-// Real-time lab sessions: each runs the core's Loop on a simulated rig paced by the wall clock,
-// streams its samples to WebSocket viewers and writes its run to the Store.
+// Real-time lab sessions: each runs the core's Loop on a simulated rig paced by the wall clock
+// (or on a physical rig paced by the rig), streams its samples to WebSocket viewers and writes
+// its run to the Store.
 //
 // Pacing. Scheduler threads (options.scheduler_threads) wake every millisecond; at each pass a
 // running session computes every sample whose time has come (sample k is due at
 // t0 + k·Ts of running time), so a late pass catches up without skipping a sample and a sample
 // time under 1 ms is computed in bursts of at most one millisecond. A sample computed more than
 // max(Ts, 1 ms) after its due time counts one late tick (per run and in /metrics).
+//
+// Control. Start, stop and live changes go through one interface (start, stop, change) that
+// answers at once and says at which sample the action takes effect. A simulated session's
+// scheduler holds the session's lock only while it computes, so an action there lands at the
+// sample the session has reached. A session on a physical rig is stepped by the rig's thread,
+// which waits for each of the rig's samples without the lock: an action is queued and the rig's
+// thread applies it at the next sample boundary, k + 1 where k is the last sample the session
+// had published when the action was asked for (docs/server.md, "Sessions on a physical rig").
 //
 // Streaming. At the frame rate (default 50/s) every sample since the last frame goes, as one
 // binary frame, to every viewer (docs/streaming.md); events go as JSON text messages just before
@@ -14,7 +23,16 @@
 //
 // Storage. Samples are flushed to the Store every half second through one writer thread
 // (never a network thread), which commits everything queued in one transaction
-// (Store::write_batch), so a crash loses at most the last second of a run.
+// (Store::write_batch), so a crash loses at most the last second of a run. A write that fails
+// is tried again (three times in all); a trace chunk that still cannot be stored ends its
+// session as a fault with the reason, rather than leaving a hole in the trace. The writer's
+// backlog has a high-water mark (store_queue_high_water_bytes): above it new sessions are
+// refused (503); a live session's writes never are.
+//
+// Resources. Admission checks the samples of the run (max_samples_per_run), the user's stored
+// bytes (max_user_storage_bytes) and the trace memory of all live sessions
+// (max_live_trace_bytes) before anything is reserved; the trace is reserved right after
+// admission, on the caller's thread, and its budget is given back when the session is dropped.
 #pragma once
 
 #include "maglev/server/live_run.h"
@@ -30,8 +48,11 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
+#include <set>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace maglev::server {
@@ -41,7 +62,7 @@ namespace maglev::server {
 class Viewer {
  public:
   virtual ~Viewer() = default;
-  // binary: a sample frame; else a JSON text message. Returns false when the frame was dropped.
+  // binary: a sample frame; else a JSON text message. Returns false when it was dropped.
   virtual bool send(std::shared_ptr<const std::string> message, bool binary) = 0;
   // The session ended: the viewer may close after its queue drains.
   virtual void finish() = 0;
@@ -52,11 +73,42 @@ const char* to_string(SessionState state);
 
 class SessionError : public std::runtime_error {
  public:
-  SessionError(int status, std::string message) : std::runtime_error(std::move(message)), status_(status) {}
+  SessionError(int status, std::string message, int retry_after_s = 0)
+      : std::runtime_error(std::move(message)), status_(status), retry_after_s_(retry_after_s) {}
   int status() const { return status_; }   // the HTTP status that reports it
+  int retry_after_s() const { return retry_after_s_; }   // > 0: worth trying again after this long
 
  private:
   int status_;
+  int retry_after_s_;
+};
+
+// Trace memory reserved against max_live_trace_bytes, given back when the lease goes.
+class TraceBudget {
+ public:
+  explicit TraceBudget(std::int64_t limit_bytes) : limit_(limit_bytes) {}
+  class Lease {
+   public:
+    Lease() = default;
+    Lease(TraceBudget* budget, std::int64_t bytes) : budget_(budget), bytes_(bytes) {}
+    Lease(Lease&& o) noexcept : budget_(std::exchange(o.budget_, nullptr)), bytes_(o.bytes_) {}
+    Lease& operator=(Lease&& o) noexcept;
+    ~Lease() { release(); }
+    void release();
+    std::int64_t bytes() const { return budget_ ? bytes_ : 0; }
+
+   private:
+    TraceBudget* budget_ = nullptr;
+    std::int64_t bytes_ = 0;
+  };
+  // A lease of `bytes`, or nullopt when it would pass the limit.
+  std::optional<Lease> take(std::int64_t bytes);
+  std::int64_t used() const { return used_.load(); }
+  std::int64_t limit() const { return limit_; }
+
+ private:
+  std::int64_t limit_;
+  std::atomic<std::int64_t> used_{0};
 };
 
 class LabSession {
@@ -65,19 +117,25 @@ class LabSession {
   std::int64_t owner_id() const { return owner_id_; }
   std::int64_t run_id() const { return run_id_; }
   // {id, run_id, state, preset, controller_type, samples_done, samples_total, t_s, late_ticks,
-  //  viewers, reference, controller, outcome/reason when ended}
+  //  viewers, reference, controller, outcome/reason when ended; stopping/stop_at_sample while a
+  //  stop waits for the rig's next sample}
   nlohmann::json status();
   SessionState state();
   std::string end_reason();   // "" until the session has ended
   bool on_physical_rig() const { return external_; }
+  std::size_t viewer_count();   // viewers connected now
 
  private:
   friend class SessionManager;
   std::string id_;
   std::int64_t owner_id_ = 0;
   std::int64_t run_id_ = 0;
+  std::weak_ptr<LabSession> self_;
   std::mutex mutex_;
   std::unique_ptr<LiveRun> run_;
+  TraceBudget::Lease trace_lease_;
+  std::int64_t planned_store_bytes_ = 0;   // the run's document and full trace
+  std::int64_t flushed_bytes_ = 0;         // trace bytes handed to the writer so far
   SessionState state_ = SessionState::created;
   std::string reason_;
   std::chrono::steady_clock::time_point t0_{};            // running-time origin (pauses shift it)
@@ -86,6 +144,7 @@ class LabSession {
   std::chrono::steady_clock::time_point next_frame_{};
   std::chrono::steady_clock::time_point next_flush_{};
   std::chrono::steady_clock::time_point ended_at_{};
+  long published_ = 0;        // samples done, as the session's status and actions see them
   long frame_from_ = 0;       // first sample not yet sent in a frame
   long flushed_to_ = 0;       // first sample not yet written to the store
   std::int64_t late_ticks_ = 0;
@@ -95,14 +154,25 @@ class LabSession {
   nlohmann::json pending_events_ = nlohmann::json::array();
   std::vector<std::weak_ptr<Viewer>> viewers_;
   std::vector<std::string> columns_;
+  std::string storage_fault_;   // set by the writer: the run's trace could not be stored
   // A session on a physical rig: its plant is paced by the rig's samples, so the scheduler does
-  // not step it; the rig's own thread does (SessionManager::start_external/step_external).
-  // The scheduler never takes an external session's lock while it runs (a normal thread that
-  // a busy machine preempts with the lock held would stall the rig's real-time thread): it
-  // reads finished_ instead, set once the session has ended.
+  // not step it; the rig's own thread does (SessionManager::start_external/step_external), and
+  // holds the session's lock only between two of the rig's samples, never while it waits for
+  // one. From start_external on (runner_active_) only that thread touches the loop and ends the
+  // session: stop() and change() queue their action for it (stop_request_, pending_changes_).
+  // The scheduler never takes an external session's lock: it reads finished_ instead.
   bool external_ = false;
+  bool runner_active_ = false;
+  std::optional<std::string> stop_request_;
+  long stop_at_ = 0;
+  struct PendingChange {
+    PreparedChange change;
+    long sample = 0;   // where it lands
+  };
+  std::deque<PendingChange> pending_changes_;
   std::atomic<bool> finished_{false};
   std::string rig_id_;
+  std::optional<std::pair<double, double>> rig_range_;    // the rig's own command range
   std::chrono::steady_clock::time_point viewer_seen_{};   // last time the session had a viewer
   std::function<nlohmann::json()> extra_metrics_;         // merged into the run's metrics at the end
   bool ended() const {
@@ -117,23 +187,27 @@ class SessionManager {
   SessionManager(const SessionManager&) = delete;
   SessionManager& operator=(const SessionManager&) = delete;
 
-  // Parses the document (throws config::ConfigError), checks the limits (throws SessionError
-  // 429 or 400), stores the run (outcome running) and returns the session, created (not
-  // started) unless start is true.
+  // Parses the document (throws config::ConfigError), checks the limits (throws SessionError:
+  // 413 past max_samples_per_run or the user's storage quota, 429 past a count or the live
+  // trace budget, 503 while the writer's backlog is above its high-water mark), stores the run
+  // (outcome running), reserves its trace and returns the session, created (not started)
+  // unless start is true.
   std::shared_ptr<LabSession> create(const User& owner, const nlohmann::json& document, bool start);
   // The same on a physical rig (rig_manager.h): make_plant builds the rig's driver from the
   // parsed experiment (and may throw config::ConfigError or SessionError); the run is stored
-  // with rig = rig_id. The scheduler does not step it: the rig's thread calls start_external()
-  // once the session is running and then step_external() until it returns false.
+  // with rig = rig_id, and the viewers' hello gives rig_range as the command range. The
+  // scheduler does not step it: the rig's thread calls start_external() once the session is
+  // running and then step_external() until it returns false.
   std::shared_ptr<LabSession> create_external(
       const User& owner, const nlohmann::json& document, bool start, const std::string& rig_id,
       const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant,
-      std::function<nlohmann::json()> extra_metrics);
+      std::function<nlohmann::json()> extra_metrics, std::pair<double, double> rig_range);
   // The rig's thread: takes the first measurement (the rig's sample 0). Returns false (the
   // session has ended, with outcome fault and the reason when the rig failed).
   bool start_external(LabSession& s);
-  // One sample of an external session: blocks until the rig's next sample. Returns false once
-  // the session has ended (completed, stopped, or fault with the rig's reason).
+  // One sample of an external session: waits (without the session's lock) for the rig's next
+  // sample, then applies what was asked meanwhile. Returns false once the session has ended
+  // (completed, stopped, or fault with the rig's reason).
   bool step_external(LabSession& s);
   // While an external session waits to be started: stops it after idle_timeout_s untouched.
   // Returns false once it has ended.
@@ -143,30 +217,49 @@ class SessionManager {
   std::shared_ptr<LabSession> find(const std::string& id);
   std::vector<std::shared_ptr<LabSession>> list(std::optional<std::int64_t> owner_id);
 
-  // Each throws SessionError 409 when the session is not in a state that allows it.
+  // The control interface of a session. Each answers at once and throws SessionError 409 when
+  // the session is not in a state that allows it. stop() returns the session's status with
+  // stop_at_sample, the sample at which the stop takes effect; change() (LiveRun's changes,
+  // recorded in the run) returns the recorded change with "sample", where it takes effect, and
+  // "requested_at_sample", the sample the session had reached; it throws config::ConfigError for
+  // a bad change and SessionError 429 with too many changes waiting for a rig.
   void start(LabSession& s);
   void pause(LabSession& s);
   void resume(LabSession& s);
-  void stop(LabSession& s, const std::string& reason = "stopped by user");
-  // A live change (LiveRun::apply_change); recorded in the run. Returns the recorded change
-  // with the sample it takes effect at. Throws config::ConfigError or SessionError 409.
+  nlohmann::json stop(LabSession& s, const std::string& reason = "stopped by user");
   nlohmann::json change(LabSession& s, const nlohmann::json& change);
-  // Registers a viewer; returns the hello message (columns, sample time, state) the viewer
-  // must be sent first. Frames start with the next frame of the session.
+  // Registers a viewer; returns the hello message (columns, sample time, state, next_sample:
+  // the first sample the viewer's frames hold) the viewer must be sent first.
   nlohmann::json add_viewer(LabSession& s, std::weak_ptr<Viewer> viewer);
 
   // Stops every live session and drains the store queue (used at shutdown).
   void shutdown();
   // Blocks until every queued store job is done (tests, shutdown).
   void drain_store();
+  const TraceBudget& trace_budget() const { return budget_; }
 
  private:
+  // One write for the writer thread: the run it belongs to, what it is (a trace chunk that
+  // cannot be stored ends its session; later chunks of that run are then skipped), its bytes
+  // (the backlog's measure) and the tries so far.
+  struct StoreJob {
+    enum class Kind { chunk, progress, change, finish, other };
+    Kind kind = Kind::other;
+    std::int64_t run_id = 0;
+    std::function<void(Store&)> run;
+    std::size_t bytes = 0;
+    int attempts = 0;
+    std::weak_ptr<LabSession> session;
+    std::int64_t first_sample = 0;   // a chunk's
+  };
+
   std::shared_ptr<LabSession> admit(const User& owner, std::shared_ptr<LabSession> s, bool start,
                                     const std::string& rig);
   void scheduler_loop(size_t index);
   void watch_external(LabSession& s, std::chrono::steady_clock::time_point now);
   void writer_loop();
-  void enqueue(std::function<void(Store&)> job);
+  void enqueue(StoreJob job);
+  void job_failed(StoreJob& job, const std::string& error);
   // With s.mutex_ held:
   void advance(LabSession& s, std::chrono::steady_clock::time_point now);
   void send_frame(LabSession& s, std::chrono::steady_clock::time_point now);
@@ -175,10 +268,15 @@ class SessionManager {
   void broadcast(LabSession& s, std::shared_ptr<const std::string> message, bool binary);
   void add_event(LabSession& s, nlohmann::json event);
   void note_events(LabSession& s, long sample);
+  void record_change(LabSession& s, PreparedChange&& change, long sample);
+  // The rig's thread, between two samples: publishes the sample and applies what was asked.
+  // Returns false once the session has ended.
+  bool between_samples(LabSession& s);
 
   Store& store_;
   ServerOptions options_;
   ServerMetrics& metrics_;
+  TraceBudget budget_;
   std::mutex sessions_mutex_;
   std::map<std::string, std::shared_ptr<LabSession>> sessions_;
   std::vector<std::vector<std::shared_ptr<LabSession>>> shards_;   // per scheduler thread
@@ -189,7 +287,9 @@ class SessionManager {
 
   std::mutex queue_mutex_;
   std::condition_variable queue_cv_, drained_cv_;
-  std::deque<std::function<void(Store&)>> queue_;
+  std::deque<StoreJob> queue_;
+  std::atomic<std::int64_t> queue_bytes_{0};
+  std::set<std::int64_t> broken_runs_;   // runs whose trace lost a chunk: their later chunks are skipped
   bool writer_busy_ = false;
   bool writer_stop_ = false;
   std::thread writer_;

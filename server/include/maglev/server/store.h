@@ -43,6 +43,8 @@ struct Token {
   std::int64_t user_id = 0;
   std::string kind;               // "session" (browser cookie) or "api" (Bearer, scripts)
   std::int64_t expires_at_ms = 0;
+  std::int64_t created_at_ms = 0;
+  std::int64_t id = 0;            // set by the store (GET /api/tokens, DELETE /api/tokens/{id})
 };
 
 // Outcome of a run: "running" while its session lives, then completed | stopped | aborted | fault.
@@ -73,6 +75,12 @@ struct TraceChunk {
   std::int64_t first_sample = 0;
   std::int64_t sample_count = 0;
   std::vector<unsigned char> data;     // sample_count * columns * 8 bytes
+};
+
+// What a run's stored trace holds, without reading it.
+struct TraceExtent {
+  std::int64_t chunks = 0;
+  std::int64_t rows = 0;
 };
 
 struct RunFinish {
@@ -135,14 +143,27 @@ class Store {
                                    const std::string& password_hash, std::int64_t now_ms) = 0;
   virtual std::optional<User> find_user(const std::string& username) = 0;
   virtual std::optional<User> find_user(std::int64_t id) = 0;
+  // A new password ends every sign-in of the user: their tokens are deleted with it, in one
+  // transaction.
   virtual void set_password_hash(std::int64_t user_id, const std::string& password_hash) = 0;
   virtual std::vector<User> list_users() = 0;
   virtual std::int64_t count_users() = 0;
 
-  // tokens: only a hash of a token is stored (the caller hashes; see auth.h)
-  virtual void create_token(const std::string& token_hash, const Token& token) = 0;
+  // tokens: only a hash of a token is stored (the caller hashes; see auth.h). create_token
+  // returns the token's id.
+  virtual std::int64_t create_token(const std::string& token_hash, const Token& token) = 0;
   virtual std::optional<Token> find_token(const std::string& token_hash, std::int64_t now_ms) = 0;
   virtual void delete_token(const std::string& token_hash) = 0;
+  // A user's live tokens, newest first.
+  virtual std::vector<Token> list_tokens(std::int64_t user_id, std::int64_t now_ms) = 0;
+  // Deletes one token of the user; false when the user has no such token.
+  virtual bool delete_user_token(std::int64_t user_id, std::int64_t token_id) = 0;
+  // Deletes every token of the user (sign out everywhere); returns how many.
+  virtual int delete_user_tokens(std::int64_t user_id) = 0;
+  // Live tokens of the user of one kind.
+  virtual std::int64_t count_tokens(std::int64_t user_id, const std::string& kind, std::int64_t now_ms) = 0;
+  // Deletes the oldest live tokens of that kind until at most `keep` remain; returns how many.
+  virtual int trim_tokens(std::int64_t user_id, const std::string& kind, std::int64_t keep, std::int64_t now_ms) = 0;
   // Deletes the tokens expired at now_ms (find_token ignores them already); returns how many.
   virtual int purge_expired_tokens(std::int64_t now_ms) = 0;
 
@@ -170,6 +191,11 @@ class Store {
   virtual RunPage list_runs(const RunQuery& query) = 0;
   virtual std::optional<RunDetail> get_run(std::int64_t run_id) = 0;
   virtual std::vector<TraceChunk> trace_chunks(std::int64_t run_id) = 0;
+  // One chunk by its index (0..), for reading a long trace a chunk at a time.
+  virtual std::optional<TraceChunk> trace_chunk(std::int64_t run_id, std::int64_t chunk_index) = 0;
+  virtual TraceExtent trace_extent(std::int64_t run_id) = 0;
+  // Bytes the user's runs take in the store: their documents and traces (the storage quota).
+  virtual std::int64_t stored_bytes(std::int64_t owner_id) = 0;
   // Deletes the run with its changes and trace. Returns false when there was no such run.
   virtual bool delete_run(std::int64_t run_id) = 0;
 

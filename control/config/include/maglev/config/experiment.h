@@ -7,6 +7,7 @@
 #include "maglev/control/metrics.h"
 #include "maglev/control/nominal_model.h"
 #include "maglev/control/reference.h"
+#include "maglev/config/json_text.h"
 
 #include <nlohmann/json.hpp>
 

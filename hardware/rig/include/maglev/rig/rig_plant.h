@@ -102,8 +102,12 @@ class RigPlant final : public control::Plant {
   double sample_time_s() const override { return Ts_; }
   // Sends START (after dropping queued messages), waits for SAMPLE 0, returns its measurement.
   control::Measurement start() override;
+  // The command as the rig will get it: clamped to the rig's range and rate limit (a
+  // non-finite one holds the last command). The Loop records this value and counts the clamp.
+  double limit_command(double command, bool* limited) override;
   // Saturates the command to the rig's range (and rate limit), sends COMMAND for the current
-  // sample, waits for the next one. Throws RigFault (see above).
+  // sample, waits for the next one. A command clamped here or by limit_command counts once in
+  // saturations(). Throws RigFault (see above).
   control::Measurement apply(double command) override;
   std::span<const double> true_state() const override { return {}; }
 
@@ -155,7 +159,9 @@ class RigPlant final : public control::Plant {
   Clock::time_point last_arrival_{};
   rig_sample last_sample_{};
   long samples_ = 0, commands_ = 0, saturations_ = 0, ignored_ = 0;
+  double clamp(double command, bool* clamped) const;
   double last_command_;
+  bool limited_pending_ = false;   // limit_command clamped the command apply() is about to send
   std::vector<double> latencies_, write_times_;
 };
 
