@@ -680,7 +680,9 @@ void SessionManager::finish(LabSession& s, SessionState state, const std::string
     if (metrics.is_null()) metrics = json::object();
     if (extra.is_object()) metrics.update(extra);
   }
-  RunFinish f{to_string(state), reason, metrics, s.published_, s.late_ticks_, unix_ms()};
+  // A run whose trace lost a chunk says how much of it is stored: the samples before that chunk.
+  const long stored = s.storage_fault_.empty() ? s.published_ : std::min(s.published_, s.storage_fault_sample_);
+  RunFinish f{to_string(state), reason, metrics, stored, s.late_ticks_, unix_ms()};
   StoreJob job;
   job.kind = StoreJob::Kind::finish;
   job.run_id = s.run_id_;
@@ -847,9 +849,11 @@ void SessionManager::job_failed(StoreJob& job, const std::string& error) {
   }
   if (auto s = job.session.lock()) {
     std::lock_guard lock(s->mutex_);
-    if (s->storage_fault_.empty())
+    if (s->storage_fault_.empty()) {
       s->storage_fault_ = "storage: the trace from sample " + std::to_string(job.first_sample) +
                           " could not be stored (" + config::excerpt(error, 200) + "); the run ends here";
+      s->storage_fault_sample_ = static_cast<long>(job.first_sample);
+    }
   }
 }
 

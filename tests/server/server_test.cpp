@@ -112,7 +112,9 @@ TEST_F(ServerTest, EachPresetRunsLiveStreamsEverySampleAndIsStored) {
     SCOPED_TRACE(cases[i].example);
     const Viewer& v = *viewers[i];
     // every sample exactly once, in order
-    std::uint64_t next = 0;
+    // the viewer registered before its upgrade was answered, and before the session started
+    ASSERT_EQ(v.hello["next_sample"], 0) << v.hello.dump();
+    std::uint64_t next = v.hello["next_sample"];
     for (auto [first, rows] : v.frames) {
       EXPECT_EQ(first, next);
       next = first + rows;
@@ -376,7 +378,8 @@ TEST(ServerStreaming, ASlowViewerLosesFramesNotTheSessionOrOtherViewers) {
   std::thread reader([&] { good.read_all(20.0); });
   ASSERT_EQ(c.post("/api/sessions/" + id + "/start").status, 200);
   reader.join();
-  std::uint64_t next = 0;
+  ASSERT_EQ(good.hello["next_sample"], 0) << good.hello.dump();
+  std::uint64_t next = good.hello["next_sample"];
   for (auto [first, rows] : good.frames) {
     EXPECT_EQ(first, next);
     next = first + rows;
@@ -403,7 +406,10 @@ TEST_F(ServerTest, FiveKilohertzSessionStreamsEverySample) {
   std::thread reader([&] { v.read_all(20.0); });
   ASSERT_EQ(c.post("/api/sessions/" + id + "/start").status, 200);
   reader.join();
-  std::uint64_t next = 0;
+  // frames start at the hello's next_sample: 0, since the viewer is registered before the 101
+  // is written and the session starts after the handshake
+  ASSERT_EQ(v.hello["next_sample"], 0) << v.hello.dump();
+  std::uint64_t next = v.hello["next_sample"];
   for (auto [first, rows] : v.frames) {
     EXPECT_EQ(first, next);
     next = first + rows;
@@ -458,7 +464,10 @@ TEST(ServerThreads, SlowRequestsDoNotHoldUpTheStreams) {
   std::printf("fastest moderate sign-in %.3f s, widest gap between frames meanwhile %.3f s\n", fastest_s, widest_gap_s);
   EXPECT_GT(fastest_s, 0.05) << "the moderate hash is too fast here for the test to show anything";
   EXPECT_LT(widest_gap_s, 0.5 * fastest_s) << "fastest sign-in " << fastest_s << " s";
-  std::uint64_t next = 0;
+  // frames start at the hello's next_sample: 0, since the viewer is registered before the 101
+  // is written and the session starts after the handshake
+  ASSERT_EQ(v.hello["next_sample"], 0) << v.hello.dump();
+  std::uint64_t next = v.hello["next_sample"];
   for (auto [first, rows] : v.frames) {
     EXPECT_EQ(first, next);
     next = first + rows;

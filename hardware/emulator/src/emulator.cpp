@@ -510,8 +510,10 @@ Emulator::Emulator(EmulatorOptions options) : impl_(std::make_unique<Impl>()) {
   h.fw_minor = 0;
   h.fw_patch = 0;
   h.sample_period_us = static_cast<std::uint32_t>(us);
-  h.command_min = static_cast<float>(model.input_min());
-  h.command_max = static_cast<float>(model.input_max());
+  h.command_min = static_cast<float>(o.command_min.value_or(model.input_min()));
+  h.command_max = static_cast<float>(o.command_max.value_or(model.input_max()));
+  if (!(h.command_min < h.command_max))
+    throw std::invalid_argument("--command-min must be below --command-max");
   h.command_rate_max = static_cast<float>(o.command_rate_max);
   h.watchdog_ms = static_cast<std::uint16_t>(o.watchdog_ms);
   h.cal_gain = static_cast<float>(o.cal_gain.value_or(model.gap_max_m() / 60000.0));
@@ -615,6 +617,7 @@ std::string Emulator::status_line() const {
 std::string emulator_usage() {
   return "usage: maglev-rig-emulator --preset NAME [--document FILE.json] [--rig-id ID] [--watchdog-ms 50]\n"
          "         [--seed N] [--baud 115200] [--cal-gain M_PER_COUNT] [--cal-offset M] [--command-rate-max R]\n"
+         "         [--command-min U] [--command-max U]\n"
          "         [--drop-every N] [--delay-ms D] [--garbage-every N] [--stop-answering-after-s S]\n"
          "         [--disconnect-after-s S] [--lockstep-ms W] [--no-realtime]\n"
          "Opens a pseudo-terminal, prints 'pty: /dev/pts/N' and behaves like the rig firmware (docs/rig.md).\n";
@@ -666,6 +669,8 @@ EmulatorOptions parse_emulator_arguments(int argc, const char* const* argv) {
     else if (a == "--cal-gain") o.cal_gain = number(a, v, -1.0, 1.0);
     else if (a == "--cal-offset") o.cal_offset = number(a, v, -1.0, 1.0);
     else if (a == "--command-rate-max") o.command_rate_max = number(a, v, 0, 1e9);
+    else if (a == "--command-min") o.command_min = number(a, v, -1e6, 1e6);
+    else if (a == "--command-max") o.command_max = number(a, v, -1e6, 1e6);
     else if (a == "--drop-every") o.drop_every = static_cast<long>(integer(a, v, 1, 1e12));
     else if (a == "--delay-ms") o.delay_ms = number(a, v, 0, 10000);
     else if (a == "--garbage-every") o.garbage_every = static_cast<long>(integer(a, v, 1, 1e12));

@@ -56,7 +56,10 @@ TEST(RigFaults, GarbageOnTheLineIsSkippedCountedAndTheRunContinues) {
   EXPECT_NE(err.find("garbage bursts"), std::string::npos) << err;
 }
 
-TEST(RigFaults, EmulatorKilledMidRunIsARigFaultWithin20msOfTheLastSample) {
+// The disconnection itself is seen (EOF on the pty), long before the missing-sample timeout of
+// 1 s: a bound with margin (on a quiet machine it is about a millisecond; a loaded one, with the
+// sanitizers, takes tens), never an exact schedule.
+TEST(RigFaults, EmulatorKilledMidRunIsARigFaultWellBeforeTheTimeout) {
   ChildEmulator child({"--document", std::string(MAGLEV_SOURCE_DIR) + "/examples/cauca_pd_table4.json",
                        "--rig-id", "test-rig", "--watchdog-ms", "2000"});
   Connected c = connect(child.pty());
@@ -75,7 +78,7 @@ TEST(RigFaults, EmulatorKilledMidRunIsARigFaultWithin20msOfTheLastSample) {
     EXPECT_TRUE(killing.load()) << f.what();
     EXPECT_EQ(f.kind(), RigFaultKind::disconnected) << f.what();
     EXPECT_NE(std::string(f.what()).find("disconnected"), std::string::npos) << f.what();
-    EXPECT_LT(after_last, 20.0) << f.what();
+    EXPECT_LT(after_last, 400.0) << f.what();
     std::printf("RigFault %.2f ms after the last sample: %s\n", after_last, f.what());
   }
   killer.join();

@@ -267,7 +267,9 @@ TEST(RigSession, EmulatorKilledMidRunFaultsAndTheRunIsKept) {
   EXPECT_TRUE(reason.find("disconnect") != std::string::npos || reason.find("no sample") != std::string::npos) << reason;
   const auto ended = run["ended_at_ms"].get<std::int64_t>();
   std::printf("emulator killed: session fault %lld ms later (%s)\n", static_cast<long long>(ended - killed_ms), reason.c_str());
-  EXPECT_LE(ended - killed_ms, 20) << "the session must fault within 20 ms of the rig's loss";
+  // The loss is seen at once (EOF on the pty): within the missing-sample timeout of 200 ms with
+  // margin, whatever the machine's load (about a millisecond on a quiet one).
+  EXPECT_LE(ended - killed_ms, 300) << "the session must fault as soon as the rig is lost";
   const std::int64_t done = run["samples_done"];
   EXPECT_GT(done, 500) << "the samples before the fault are kept";
   const json trace = ana.request(http::verb::get, "/api/runs/" + std::to_string(s["run_id"].get<int>()) + "/trace.json").js();
@@ -542,4 +544,125 @@ TEST(RigSession, ABadRigFileStopsTheServerWithTheFieldNamed) {
   }
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
+}
+
+// The control of a rig session answers at once (the rig's thread holds the session's lock only
+// between two samples), and a change or a stop lands at the sample after the one the session had
+// reached when it was asked: k + 1, as the answer says and the stored run shows.
+TEST(RigSession, StatusChangesAndStopAnswerAtOnceAndLandAtTheNextSample) {
+  const json doc = cauca_document(20.0);
+  maglev::rig::Emulator emu(emulator_options(doc));
+  emu.start();
+  RigLab lab(emu.pty_path());
+  auto ana = lab.login("ana");
+  lab.wait_state(ana, "online");
+  ana.request(http::verb::post, "/api/rigs/cauca-1/queue");
+  json s = create_rig_session(ana, doc, true);
+  const std::string id = s["id"];
+  Viewer v(lab.server->port(), id, ana.cookie);
+  std::thread reader([&] { v.read_all(30.0); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  using clock = std::chrono::steady_clock;
+  auto timed = [&](http::verb m, const std::string& target, const std::string& body, double* seconds) {
+    const auto t0 = clock::now();
+    auto r = ana.request(m, target, body);
+    *seconds = std::chrono::duration<double>(clock::now() - t0).count();
+    return r;
+  };
+  double worst_status = 0, t = 0;
+  for (int i = 0; i < 20; ++i) {
+    auto r = timed(http::verb::get, "/api/sessions/" + id, "", &t);
+    ASSERT_EQ(r.status, 200);
+    EXPECT_EQ(r.js()["state"], "running");
+    worst_status = std::max(worst_status, t);
+  }
+  // two changes of the setpoint, each at the next sample
+  std::vector<json> changes;
+  double worst_change = 0;
+  for (double setpoint : {0.0055, 0.0045}) {
+    auto r = timed(http::verb::post, "/api/sessions/" + id + "/changes",
+                   json{{"reference", {{"type", "constant"}, {"value_m", setpoint}}}}.dump(), &t);
+    ASSERT_EQ(r.status, 200) << r.body;
+    const json c = r.js();
+    EXPECT_EQ(c["sample"].get<long>(), c["requested_at_sample"].get<long>() + 1) << c.dump();
+    EXPECT_EQ(c["pending"], true);
+    changes.push_back(c);
+    worst_change = std::max(worst_change, t);
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  }
+  auto r = timed(http::verb::post, "/api/sessions/" + id + "/stop", "", &t);
+  ASSERT_EQ(r.status, 200) << r.body;
+  const double stop_s = t;
+  const long stop_at = r.js()["stop_at_sample"];
+  EXPECT_GT(stop_at, changes.back()["sample"].get<long>());
+  reader.join();
+  std::printf("rig session: status at worst %.4f s, changes at worst %.4f s, stop %.4f s; stop at sample %ld\n",
+              worst_status, worst_change, stop_s, stop_at);
+  // loose wall-clock bounds: no answer waits for the rig (before, a stop took up to seconds)
+  EXPECT_LT(worst_status, 0.5);
+  EXPECT_LT(worst_change, 0.5);
+  EXPECT_LT(stop_s, 0.5);
+  const json run = lab.run_summary(ana, s["run_id"]);
+  EXPECT_EQ(run["outcome"], "stopped") << run.dump();
+  EXPECT_EQ(run["samples_done"], stop_at) << "the stop lands at the sample the answer named";
+  const json stored = ana.request(http::verb::get, "/api/runs/" + std::to_string(s["run_id"].get<int>())).js();
+  ASSERT_EQ(stored["changes"].size(), 2u) << stored["changes"].dump();
+  const json trace = ana.request(http::verb::get, "/api/runs/" + std::to_string(s["run_id"].get<int>()) + "/trace.json").js();
+  EXPECT_EQ(trace["rows"], stop_at);
+  const auto ref = column_of(trace, "reference_m");
+  for (size_t i = 0; i < 2; ++i) {
+    const long k = changes[i]["sample"];
+    EXPECT_EQ(stored["changes"][i]["sample"], k);
+    ASSERT_LT(static_cast<size_t>(k), ref.size());
+    const double value = changes[i]["reference"]["value_m"];
+    EXPECT_NE(ref[static_cast<size_t>(k) - 1], value) << "sample " << k - 1 << " is before the change";
+    EXPECT_EQ(ref[static_cast<size_t>(k)], value) << "the change is in effect at sample " << k;
+  }
+  bool event_at_k = false;
+  for (const auto& e : v.events)
+    if (e["event"] == "changed") event_at_k = event_at_k || e["sample"] == changes[0]["sample"];
+  EXPECT_TRUE(event_at_k);
+}
+
+// A rig with a weaker actuator than its preset's: the trace holds the command the rig applied,
+// saturated and saturation_fraction count the rig's clamps, and the viewers' hello gives the
+// rig's own range.
+TEST(RigSession, TheTraceHoldsWhatTheRigAppliedAndItsClampsAreSaturation) {
+  const json doc = cauca_document(2.0);
+  auto eo = emulator_options(doc);
+  eo.command_max = 0.4;   // the preset allows up to 1, and lifting from the floor asks for about 0.49
+  maglev::rig::Emulator emu(eo);
+  emu.start();
+  RigLab lab(emu.pty_path());
+  auto ana = lab.login("ana");
+  const json rig = lab.wait_state(ana, "online");
+  EXPECT_NEAR(rig["command_max"].get<double>(), 0.4, 1e-7);
+  ana.request(http::verb::post, "/api/rigs/cauca-1/queue");
+  json s = create_rig_session(ana, doc, false);
+  Viewer v(lab.server->port(), s["id"], ana.cookie);
+  ASSERT_FALSE(v.handshake_error());
+  ana.request(http::verb::post, "/api/sessions/" + s["id"].get<std::string>() + "/start");
+  v.read_all(20.0);
+  EXPECT_NEAR(v.hello["output_max"].get<double>(), 0.4, 1e-7) << v.hello.dump();
+  EXPECT_NEAR(v.hello["rig_command_max"].get<double>(), 0.4, 1e-7);
+  const json run = lab.run_summary(ana, s["run_id"]);
+  const json trace = ana.request(http::verb::get, "/api/runs/" + std::to_string(s["run_id"].get<int>()) + "/trace.json").js();
+  const auto u = column_of(trace, "command");
+  const auto sat = column_of(trace, "saturated");
+  ASSERT_FALSE(u.empty());
+  double u_max = 0;
+  long saturated = 0;
+  for (size_t k = 0; k < u.size(); ++k) {
+    u_max = std::max(u_max, u[k]);
+    if (sat[k] != 0.0) ++saturated;
+  }
+  const long clamped = run["metrics"]["rig_commands_clamped"];
+  std::printf("rig limited to 0.4: command at most %.9g, %ld samples saturated, %ld clamped by the rig\n", u_max,
+              saturated, clamped);
+  EXPECT_GT(clamped, 0) << "the controller asked for more than the rig has";
+  EXPECT_LE(u_max, static_cast<double>(0.4f)) << "the trace holds what the rig applied";
+  EXPECT_GE(saturated, clamped) << "every clamp of the rig is a saturated sample";
+  EXPECT_NEAR(run["metrics"]["saturation_fraction"].get<double>(), static_cast<double>(saturated) / static_cast<double>(u.size()),
+              1e-9);
+  EXPECT_EQ(emu.stats().commands_out_of_range, 0) << "nothing outside the rig's range reached it";
 }

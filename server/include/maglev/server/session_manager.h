@@ -155,6 +155,7 @@ class LabSession {
   std::vector<std::weak_ptr<Viewer>> viewers_;
   std::vector<std::string> columns_;
   std::string storage_fault_;   // set by the writer: the run's trace could not be stored
+  long storage_fault_sample_ = 0;   // from this sample on
   // A session on a physical rig: its plant is paced by the rig's samples, so the scheduler does
   // not step it; the rig's own thread does (SessionManager::start_external/step_external), and
   // holds the session's lock only between two of the rig's samples, never while it waits for

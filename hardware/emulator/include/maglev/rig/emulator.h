@@ -48,6 +48,9 @@ struct EmulatorOptions {
   unsigned baud = 115200;                   // set on the pty (a pty ignores it)
   std::optional<double> cal_gain, cal_offset;   // default: the travel over 60000 counts, offset 0
   double command_rate_max = 0.0;            // declared in HELLO and enforced; 0: none
+  // A narrower actuator than the preset's (a rig with a weaker amplifier): the command range
+  // declared in HELLO and enforced. Default: the preset model's [input_min, input_max].
+  std::optional<double> command_min, command_max;
   // fault injection
   long drop_every = 0;                      // skip sending every Nth sample (seq still advances)
   double delay_ms = 0.0;                    // delay each sample's send by this much
