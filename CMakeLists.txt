@@ -30,6 +30,17 @@ if(MAGLEV_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# The fuzz tree (./lab test's build/fuzz): clang, every object with libFuzzer's coverage and
+# the address and undefined-behaviour sanitizers; only the libraries and fuzz/ (see below).
+option(MAGLEV_FUZZ "Build the libFuzzer targets of fuzz/ and the libraries they need (clang)" OFF)
+if(MAGLEV_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang" OR NOT CMAKE_C_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "MAGLEV_FUZZ needs clang for C and C++ (libFuzzer): CC=clang-14 CXX=clang++-14")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.11 REQUIRED)
 
@@ -41,6 +52,12 @@ add_subdirectory(sim)
 add_subdirectory(hardware)
 add_subdirectory(grading)
 add_subdirectory(server)
+
+if(MAGLEV_FUZZ)
+  enable_testing()
+  add_subdirectory(fuzz)
+  return()
+endif()
 
 # The tests' and benchmarks' paths to the source tree and the built programs (tests/support).
 add_subdirectory(tests/support)

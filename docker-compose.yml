@@ -34,6 +34,10 @@ services:
       MAGLEV_DEMO_ACCOUNTS: "true"
       # Behind a proxy that changes the Host header, list the public origin(s) here:
       # MAGLEV_ALLOWED_ORIGINS: "https://lab.example.edu"
+      # With the TLS proxy below: believe its X-Forwarded-For and X-Forwarded-Proto (the client's
+      # address for sign-in throttling, Secure cookies). Compose's networks are in 172.16.0.0/12;
+      # list exactly the proxy's address where it is fixed (docs/security.md).
+      # MAGLEV_TRUSTED_PROXIES: "172.16.0.0/12"
     # A real rig on a serial port: pass the device through, and give the server's user (lab) the
     # group that owns it on the host (`stat -c %g /dev/ttyACM0`, often dialout = 20).
     # devices:

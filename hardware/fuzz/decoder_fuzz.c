@@ -8,9 +8,13 @@
  * also taken as a payload whose CRC is made right, so that the checks behind the CRC are reached.
  * Any
  * mismatch aborts (libFuzzer reports a crash and exits non-zero); address and undefined-behaviour
- * sanitizers catch the rest. Built with clang by hardware/fuzz/CMakeLists.txt. */
+ * sanitizers catch the rest. Built with clang in the fuzz tree (fuzz/CMakeLists.txt).
+ *
+ * The planted bug (fuzz/fuzz_common.h): with MAGLEV_FUZZ_PLANT=1 in the environment, a SAMPLE of
+ * seq 0x00C0FFEE reads past a heap buffer; rig_decoder_fuzz_finds_the_planted_bug expects it. */
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -20,6 +24,18 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 
 static void check(int ok) {
   if (!ok) abort();
+}
+
+static void planted_bug_if(const rig_message* m) {
+  static int planted = -1;
+  if (planted < 0) planted = getenv("MAGLEV_FUZZ_PLANT") != NULL;
+  if (planted && m->type == RIG_MSG_SAMPLE && m->u.sample.seq == 0x00C0FFEEu) {
+    char* buffer = (char*)malloc(16);
+    volatile char* p = buffer;
+    fprintf(stderr, "planted bug reached: reading past a buffer\n");
+    fprintf(stderr, "%d\n", (int)p[16]);
+    free(buffer);
+  }
 }
 
 static void check_round_trip(const rig_message* m, const uint8_t* frame, size_t frame_len) {
@@ -94,6 +110,7 @@ static void fuzz_with_valid_crc(const uint8_t* data, size_t size) {
     rig_decode_result r = rig_decoder_feed(&d, frame[i], &m);
     if (r == RIG_DECODE_MESSAGE) {
       check(i == n - 1u);
+      planted_bug_if(&m);
       check_round_trip(&m, frame, n);
       ++got;
     }

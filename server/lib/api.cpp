@@ -755,7 +755,9 @@ Answer App::dispatch(Call& call) {
   if (pat == "/api/runs") {
     const User& u = call.need_user();
     RunQuery q;
-    for (const auto& [k, val] : call.query) {
+    for (const auto& param : call.query) {
+      const std::string& k = param.first;   // not a structured binding: the lambda below uses it
+      const std::string& val = param.second;
       auto int_param = [&](std::int64_t lo, std::int64_t hi) {
         std::int64_t x = 0;
         size_t used = 0;

@@ -31,7 +31,7 @@ long long to_integer(const std::string& name, const std::string& v, long long lo
   }
   if (used != v.size() || v.empty() || x < lo || x > hi) {
     std::ostringstream os;
-    os << "option " << name << " = '" << v << "': must be an integer in [" << lo << ", " << hi << "]";
+    os << "option " << name << " = '" << config::excerpt(v) << "': must be an integer in [" << lo << ", " << hi << "]";
     throw OptionsError(os.str());
   }
   return x;
@@ -47,7 +47,7 @@ double to_real(const std::string& name, const std::string& v, double lo, double 
   }
   if (used != v.size() || v.empty() || !std::isfinite(x) || x < lo || x > hi) {
     std::ostringstream os;
-    os << "option " << name << " = '" << v << "': must be a number in [" << lo << ", " << hi << "]";
+    os << "option " << name << " = '" << config::excerpt(v) << "': must be a number in [" << lo << ", " << hi << "]";
     throw OptionsError(os.str());
   }
   return x;
@@ -56,7 +56,7 @@ double to_real(const std::string& name, const std::string& v, double lo, double 
 bool to_bool(const std::string& name, const std::string& v) {
   if (v == "true" || v == "1" || v == "yes") return true;
   if (v == "false" || v == "0" || v == "no") return false;
-  throw OptionsError("option " + name + " = '" + v + "': must be true or false");
+  throw OptionsError("option " + name + " = '" + config::excerpt(v) + "': must be true or false");
 }
 
 #define STR_FIELD(member, desc)                                                              \
@@ -182,6 +182,25 @@ std::vector<OptionInfo> option_table() {
   return out;
 }
 
+void apply_config_text(ServerOptions& o, std::string_view text, const std::string& name) {
+  nlohmann::json j;
+  try {
+    j = config::parse_json_text(text);
+  } catch (const config::JsonTextError& e) {
+    throw OptionsError("config file '" + name + "' is not valid JSON: " + e.what());
+  }
+  if (!j.is_object()) throw OptionsError("config file '" + name + "' must hold a JSON object");
+  for (const auto& [key, value] : j.items()) {
+    const Field* f = find(key);
+    if (!f) throw OptionsError("config file '" + name + "': unknown option '" + config::excerpt(key) + "'");
+    if (!value.is_string() && !value.is_number() && !value.is_boolean())
+      throw OptionsError("config file '" + name + "': option " + key + " must be a string, a number or true/false");
+    f->set(o, value.is_string() ? value.get<std::string>() : value.dump());
+  }
+}
+
+void check_server_options(const ServerOptions& o) { check(o); }
+
 ServerOptions parse_server_options(const std::vector<std::string>& args,
                                    const std::map<std::string, std::string>& environment, bool* help) {
   ServerOptions o;
@@ -217,20 +236,9 @@ ServerOptions parse_server_options(const std::vector<std::string>& args,
   if (!config_file.empty()) {
     std::ifstream in(config_file);
     if (!in) throw OptionsError("cannot open the config file '" + config_file + "'");
-    nlohmann::json j;
-    try {
-      std::stringstream text;
-      text << in.rdbuf();
-      j = config::parse_json_text(text.str());
-    } catch (const config::JsonTextError& e) {
-      throw OptionsError("config file '" + config_file + "' is not valid JSON: " + e.what());
-    }
-    if (!j.is_object()) throw OptionsError("config file '" + config_file + "' must hold a JSON object");
-    for (const auto& [key, value] : j.items()) {
-      const Field* f = find(key);
-      if (!f) throw OptionsError("config file '" + config_file + "': unknown option '" + key + "'");
-      f->set(o, value.is_string() ? value.get<std::string>() : value.dump());
-    }
+    std::stringstream text;
+    text << in.rdbuf();
+    apply_config_text(o, text.str(), config_file);
   }
   for (const auto& f : fields()) {
     if (auto it = environment.find("MAGLEV_" + upper(f.info.name)); it != environment.end())

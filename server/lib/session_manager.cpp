@@ -497,13 +497,26 @@ void SessionManager::scheduler_loop(size_t index) {
       std::lock_guard lock(s->mutex_);
       now = clock_type::now();
       if (s->ended()) continue;
-      if (!s->storage_fault_.empty()) {
-        finish(*s, SessionState::fault, s->storage_fault_);
-      } else if (s->state_ == SessionState::running) {
-        advance(*s, now);
-      } else if ((s->state_ == SessionState::created || s->state_ == SessionState::paused) &&
-                 now - s->last_action_ > std::chrono::duration<double>(options_.idle_timeout_s)) {
-        finish(*s, SessionState::stopped, "idle for more than " + std::to_string(options_.idle_timeout_s) + " s");
+      try {
+        if (!s->storage_fault_.empty()) {
+          finish(*s, SessionState::fault, s->storage_fault_);
+        } else if (s->state_ == SessionState::running) {
+          advance(*s, now);
+        } else if ((s->state_ == SessionState::created || s->state_ == SessionState::paused) &&
+                   now - s->last_action_ > std::chrono::duration<double>(options_.idle_timeout_s)) {
+          finish(*s, SessionState::stopped, "idle for more than " + std::to_string(options_.idle_timeout_s) + " s");
+        }
+      } catch (const std::exception& e) {
+        // Nothing a session does may end the scheduler (every session on it would die with it).
+        std::fprintf(stderr, "maglev-lab: session %s failed: %s\n", s->id_.c_str(), config::excerpt(e.what(), 300).c_str());
+        if (!s->ended()) {
+          try {
+            finish(*s, SessionState::fault, std::string("internal error: ") + config::excerpt(e.what(), 300));
+          } catch (...) {
+            s->state_ = SessionState::fault;
+            s->finished_ = true;
+          }
+        }
       }
     }
     // forget ended sessions a minute after their end (their runs stay in the store)
@@ -545,9 +558,20 @@ void SessionManager::advance(LabSession& s, clock_type::time_point now) {
     s.late_ticks_ += late;
     metrics_.late_ticks += late;
   }
-  while (loop.samples_done() < due) {
-    loop.step();
-    note_events(s, loop.samples_done() - 1);
+  try {
+    while (loop.samples_done() < due) {
+      loop.step();
+      note_events(s, loop.samples_done() - 1);
+    }
+  } catch (const std::exception& e) {
+    // The simulated plant can fail (an accepted document whose simulation diverges: a coil
+    // current far from anything the controller can hold). The session ends there as a fault,
+    // with the samples before it; the scheduler and every other session go on.
+    s.published_ = loop.samples_done();
+    metrics_.samples += loop.samples_done() - before;
+    finish(s, SessionState::fault,
+           "the simulation failed at sample " + std::to_string(loop.samples_done()) + ": " + config::excerpt(e.what(), 300));
+    return;
   }
   s.published_ = loop.samples_done();
   metrics_.samples += loop.samples_done() - before;

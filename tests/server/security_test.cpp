@@ -710,3 +710,44 @@ TEST_F(Hardened, QueuedSubmissionsPerUserAreCapped) {
   EXPECT_EQ(statuses[0], 202);
   EXPECT_EQ(statuses[3], 429) << "at most two wait for grading";
 }
+
+// Found by experiment_fuzz: a document the parser accepts whose simulation diverges within a
+// few samples (a coil current of 5 A). Its session used to throw out of the scheduler thread
+// and end the server; now it ends as a fault with the reason, and the other sessions run on.
+TEST_F(Hardened, ASimulationThatDivergesEndsItsSessionNotTheServer) {
+  HttpClient ana = signed_in("ana");
+  auto other = ana.post("/api/sessions", json{{"experiment", example("cauca_pd_table4.json", 2.0)}, {"start", true}});
+  ASSERT_EQ(other.status, 201);
+  json doc = example("cauca_pd_table2.json", 4.0);
+  doc["plant"]["initial_state"]["coil_current_A"] = 5;
+  auto r = ana.post("/api/sessions", json{{"experiment", doc}, {"start", true}});
+  ASSERT_EQ(r.status, 201) << r.body;
+  const std::string id = r.js()["id"];
+  json st;
+  for (int i = 0; i < 100; ++i) {
+    st = ana.get("/api/sessions/" + id).js();
+    if (st["state"] != "running") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(st["state"], "fault") << st.dump();
+  EXPECT_NE(st["reason"].get<std::string>().find("the simulation failed at sample"), std::string::npos) << st.dump();
+  EXPECT_NE(st["reason"].get<std::string>().find("diverged"), std::string::npos) << st.dump();
+  // the other session completes, and the server serves
+  const std::string other_id = other.js()["id"];
+  for (int i = 0; i < 200 && ana.get("/api/sessions/" + other_id).js()["state"] == "running"; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_EQ(ana.get("/api/sessions/" + other_id).js()["state"], "completed");
+  // the faulted run is stored with the samples before the failure, and replays to the same
+  const long run_id = r.js()["run_id"];
+  json run;
+  for (int i = 0; i < 100; ++i) {
+    run = ana.get("/api/runs/" + std::to_string(run_id)).js();
+    if (run["outcome"] != "running") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(run["outcome"], "fault");
+  auto replay = ana.post("/api/runs/" + std::to_string(run_id) + "/replay");
+  EXPECT_EQ(replay.status, 200) << replay.body;
+  EXPECT_EQ(replay.js()["matches"], true) << replay.body;
+  expect_serving();
+}

@@ -2,7 +2,7 @@
 // one small generated file of the build tree (test_paths.cpp, see tests/CMakeLists.txt), not
 // into every test's object files through -D: an absolute path in a compiler command line or in
 // the preprocessed text makes every object differ between two clones of the repository, and
-// ccache then cannot reuse one clone's objects for another (./lab test, docs/testing.md).
+// ccache then cannot reuse one clone's objects for another (README.md, "Tests").
 #pragma once
 
 namespace maglev_test {

@@ -7,19 +7,7 @@ target_link_libraries(rig_protocol_tests PRIVATE maglev_rig_logic_host maglev_ri
                       GTest::gtest_main maglev_warnings)
 gtest_discover_tests(rig_protocol_tests TEST_PREFIX "rig_protocol." DISCOVERY_TIMEOUT 60)
 
-# The decoder fuzzer (built by hardware/fuzz with clang when available, release tree only):
-# 20 s from the committed seed corpus. New inputs go to the build tree's work corpus (the first
-# directory), never into the source tree; a crash or an abort fails the test (libFuzzer exits
-# non-zero) and leaves the input in hardware/fuzz/artifacts/ of the build tree.
-if(TARGET rig_decoder_fuzz)
-  get_target_property(fuzz_bin rig_decoder_fuzz MAGLEV_FUZZ_BINARY)
-  set(fuzz_build ${PROJECT_BINARY_DIR}/hardware/fuzz)
-  add_test(NAME rig_decoder_fuzz
-           COMMAND ${fuzz_bin} -max_total_time=20 -seed=1 -print_final_stats=1
-                   -artifact_prefix=${fuzz_build}/artifacts/
-                   ${fuzz_build}/work-corpus ${PROJECT_SOURCE_DIR}/hardware/fuzz/corpus)
-  set_tests_properties(rig_decoder_fuzz PROPERTIES TIMEOUT 180)
-endif()
+# The decoder fuzzer runs in the fuzz tree (fuzz/CMakeLists.txt), with the other fuzz targets.
 
 # The AVR firmware (hardware/firmware) built with avr-gcc into this build tree, and its flash and
 # RAM use checked against the ATmega2560's 256 KiB and 8 KiB (release tree only).

@@ -10,6 +10,7 @@
 #include <map>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace maglev::server {
@@ -89,5 +90,11 @@ std::vector<OptionInfo> option_table();
 ServerOptions parse_server_options(const std::vector<std::string>& args,
                                    const std::map<std::string, std::string>& environment, bool* help);
 std::string options_help();
+
+// The options of a config file's text (a JSON object of option names to values) applied to o;
+// `name` names the file in messages. Throws OptionsError. check_server_options checks what
+// parse_server_options checks after all sources (throws OptionsError).
+void apply_config_text(ServerOptions& o, std::string_view text, const std::string& name);
+void check_server_options(const ServerOptions& o);
 
 }  // namespace maglev::server
