@@ -39,6 +39,15 @@ std::string raw_post(const std::string& target, const std::string& body, const s
                                   std::to_string(body.size()) + "\r\n\r\n") + body;
 }
 
+// AddressSanitizer keeps freed memory in quarantine (256 MiB by default), so the resident size
+// of a sanitizer build grows with every allocation, freed or not: the memory bounds are checked
+// in the release tree only (the sanitizer tree checks everything else of these tests).
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kResidentSizeMeaningful = false;
+#else
+constexpr bool kResidentSizeMeaningful = true;
+#endif
+
 long resident_kib() {
   std::ifstream in("/proc/self/status");
   std::string line;
@@ -252,7 +261,9 @@ TEST_F(Hardened, APingingViewerThatNeverReadsGetsNoMoreThanItsQueue) {
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   const long grown_kib = resident_kib() - before_kib;
   std::printf("200000 pings unread: the process grew by %ld KiB\n", grown_kib);
-  EXPECT_LT(grown_kib, 16 * 1024) << "pongs must count against the viewer's queue";
+  if (kResidentSizeMeaningful) {
+    EXPECT_LT(grown_kib, 16 * 1024) << "pongs must count against the viewer's queue";
+  }
   EXPECT_GT(metric(ana, "maglev_ws_messages_dropped_total"), 10000);
   expect_serving();
 }
@@ -334,7 +345,9 @@ TEST_F(Hardened, ExportsStreamInChunksWithFlatMemoryAndOtherRequestsGoOn) {
               bytes, lines, peak_kib, me_worst_s);
   EXPECT_EQ(lines, 600001u);
   EXPECT_GT(bytes, 50u << 20);
-  EXPECT_LT(peak_kib, 48 * 1024) << "an export's memory must not grow with its length";
+  if (kResidentSizeMeaningful) {
+    EXPECT_LT(peak_kib, 48 * 1024) << "an export's memory must not grow with its length";
+  }
   EXPECT_LT(me_worst_s, 2.0);
   // the last row is the last sample, exactly
   const double last = static_cast<double>(600000 * 8 - 1) * 1e-3;

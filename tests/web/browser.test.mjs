@@ -444,10 +444,31 @@ async function main() {
     });
 
     await step('sign out', async () => {
-      await page.getByRole('button', { name: 'Sign out' }).click();
+      await page.getByRole('button', { name: 'Sign out', exact: true }).click();
       await page.locator('#login-form').waitFor({ state: 'visible' });
       const me = await page.evaluate(async () => (await fetch('/api/me')).status);
       assert.equal(me, 401);
+    });
+
+    await step('sign out everywhere ends the other sign-ins and the API tokens too', async () => {
+      await signIn(page, server.url);
+      // a token a script of this user made, and a sign-in from another browser
+      const token = await page.evaluate(async () => {
+        const r = await fetch('/api/tokens', { method: 'POST', headers: { 'Content-Type': 'application/json' } });
+        return (await r.json()).token;
+      });
+      const other = await browser.newContext();
+      const otherPage = await other.newPage();
+      await signIn(otherPage, server.url);
+      await page.getByRole('button', { name: 'Sign out everywhere' }).click();
+      await page.locator('#login-form').waitFor({ state: 'visible' });
+      const after = await page.evaluate(async (t) => ({
+        me: (await fetch('/api/me')).status,
+        token: (await fetch('/api/me', { headers: { Authorization: 'Bearer ' + t } })).status,
+      }), token);
+      assert.deepEqual(after, { me: 401, token: 401 });
+      assert.equal(await otherPage.evaluate(async () => (await fetch('/api/me')).status), 401);
+      await other.close();
     });
 
     await step('no console errors', async () => {

@@ -24,6 +24,7 @@ function show(id: View) {
   $('nav').hidden = !signedIn;
   $('.who').hidden = !signedIn;
   $('#logout').hidden = !signedIn;
+  $('#logout-all').hidden = !signedIn;
   document.querySelectorAll<HTMLButtonElement>('.tab').forEach((b) => {
     if (b.dataset.tab === id) b.setAttribute('aria-current', 'page');
     else b.removeAttribute('aria-current');
@@ -87,6 +88,13 @@ $('#login-form').addEventListener('submit', async (e) => {
 
 $('#logout').addEventListener('click', async () => {
   try { await api('POST', '/api/logout'); } catch { /* signed out anyway */ }
+  location.reload();
+});
+
+// Every cookie and API token of the account, wherever it was made (a lost laptop, a leaked
+// token): POST /api/logout?all=1.
+$('#logout-all').addEventListener('click', async () => {
+  try { await api('POST', '/api/logout?all=1'); } catch { /* signed out anyway */ }
   location.reload();
 });
 
