@@ -1,5 +1,6 @@
--- 0003_hardening: token ids for listing and revoking them, and the bytes each run stores (the
--- per-user storage quota). Applied inside one transaction (docs/storage.md).
+-- 0003_hardening: token ids for listing and revoking them, the bytes each run stores (the
+-- per-user storage quota), and the server's secrets (the key of its device cookies). Applied
+-- inside one transaction (docs/storage.md).
 
 -- Tokens get an id (GET /api/tokens, DELETE /api/tokens/{id}) and the time they were made.
 -- Tokens made before this migration show created_at_ms 0.
@@ -22,3 +23,11 @@ CREATE INDEX tokens_user ON tokens (user_id, kind, expires_at_ms);
 ALTER TABLE runs ADD COLUMN stored_bytes INTEGER NOT NULL DEFAULT 0;
 UPDATE runs SET stored_bytes = length(CAST(document AS BLOB)) +
   coalesce((SELECT sum(length(c.data)) FROM trace_chunks c WHERE c.run_id = runs.id), 0);
+
+-- Secrets the server makes once and keeps across restarts (random bytes, made on first use):
+-- "device_cookie" is the key that signs the device cookies of sign-in throttling
+-- (docs/security.md). A copy of the database holds them: back it up as carefully as the tokens.
+CREATE TABLE server_secrets (
+  name  TEXT PRIMARY KEY,
+  value BLOB NOT NULL
+) WITHOUT ROWID;

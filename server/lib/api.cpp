@@ -184,6 +184,13 @@ std::string cookie_header(const std::string& token, long max_age_s, bool secure)
          (secure ? "; Secure" : "");
 }
 
+// The device cookie (auth.h): sent back only to the sign-in route, kept a year.
+constexpr const char* kDeviceCookie = "maglev_device";
+std::string device_cookie_header(const std::string& value, bool secure) {
+  return std::string(kDeviceCookie) + "=" + value + "; Path=/api/login; HttpOnly; SameSite=Strict; Max-Age=" +
+         std::to_string(365L * 86400) + (secure ? "; Secure" : "");
+}
+
 int retry_after(double wait_s) { return std::max(1, static_cast<int>(std::ceil(wait_s))); }
 
 }  // namespace
@@ -191,6 +198,7 @@ int retry_after(double wait_s) { return std::max(1, static_cast<int>(std::ceil(w
 App::App(Store& store, SessionManager& sessions, const ServerOptions& options, ServerMetrics& metrics)
     : store_(store), sessions_(sessions), options_(options), metrics_(metrics) {
   init_crypto();
+  device_key_ = store_.server_secret("device_cookie", 32);
   try {
     proxies_ = TrustedProxies(options_.trusted_proxies);
   } catch (const std::invalid_argument& e) {
@@ -402,15 +410,23 @@ Response App::sign_in(Call& call, bool cookie) {
   const auto now = std::chrono::steady_clock::now();
   const bool possible_name = check_username_rules(name).empty();
   // Failures slow down further tries per (user name, address) and per address, never per user
-  // name alone: an attacker elsewhere cannot lock the user out (docs/security.md).
+  // name alone: an attacker elsewhere cannot lock the user out. A browser that signed in as this
+  // user before (a valid device cookie) is throttled on its own failures only: guesses from the
+  // same address cannot hold it back either (docs/security.md).
+  std::string device_nonce;
+  if (possible_name)
+    if (auto it = req.find(http::field::cookie); it != req.end())
+      device_nonce = device_cookie_nonce(device_key_, cookie_value(it->value(), kDeviceCookie), name);
+  const bool known_device = !device_nonce.empty();
   const std::string address_key = "addr\n" + call.client.key;
-  const std::string pair_key = "pair\n" + name + "\n" + call.client.key;
-  const double wait = std::max(sign_in_throttle_.wait_s(address_key, now),
+  const std::string pair_key = known_device ? "device\n" + device_nonce : "pair\n" + name + "\n" + call.client.key;
+  const double wait = std::max(known_device ? 0.0 : sign_in_throttle_.wait_s(address_key, now),
                                possible_name ? sign_in_throttle_.wait_s(pair_key, now) : 0.0);
   if (wait > 0)
     throw HttpError{http::status::too_many_requests,
-                    "too many failed sign-ins from your address" + std::string(possible_name ? " for this user" : "") +
-                        "; try again in " + std::to_string(retry_after(wait)) + " s",
+                    std::string(known_device ? "too many failed sign-ins from this browser"
+                                             : "too many failed sign-ins from your address") +
+                        (possible_name ? " for this user" : "") + "; try again in " + std::to_string(retry_after(wait)) + " s",
                     nullptr, retry_after(wait)};
   const FailureThrottle::Policy pair_policy{options_.login_free_failures, options_.login_max_delay_s};
   const FailureThrottle::Policy address_policy{options_.login_free_failures_per_address, options_.login_max_delay_s};
@@ -422,7 +438,7 @@ Response App::sign_in(Call& call, bool cookie) {
     else verify_dummy_password(pw, options_.hash_cost());   // as slow as a real check
   }
   if (!ok) {
-    sign_in_throttle_.failed(address_key, address_policy, now);
+    if (!known_device) sign_in_throttle_.failed(address_key, address_policy, now);
     if (possible_name) sign_in_throttle_.failed(pair_key, pair_policy, now);
     throw HttpError{http::status::unauthorized, "user name or password is wrong"};
   }
@@ -442,7 +458,8 @@ Response App::sign_in(Call& call, bool cookie) {
   const auto id = store_.create_token(token_hash(token), t);
   if (cookie) {
     auto res = json_response(req, http::status::ok, {{"user", user_json(*user)}, {"expires_at_ms", expires}, {"token_id", id}});
-    res.set(http::field::set_cookie, cookie_header(token, static_cast<long>(options_.token_lifetime_s), call.client.secure));
+    res.insert(http::field::set_cookie, cookie_header(token, static_cast<long>(options_.token_lifetime_s), call.client.secure));
+    res.insert(http::field::set_cookie, device_cookie_header(make_device_cookie(device_key_, user->username), call.client.secure));
     return res;
   }
   return json_response(req, http::status::created,

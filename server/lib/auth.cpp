@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <map>
 #include <stdexcept>
 #include <vector>
@@ -96,6 +97,63 @@ void verify_dummy_password(const std::string& password, HashCost cost) {
     hash = h;
   }
   (void)verify_password(hash, password);
+}
+
+namespace {
+
+std::string base64url(const unsigned char* data, std::size_t n) {
+  std::string out(sodium_base64_ENCODED_LEN(n, sodium_base64_VARIANT_URLSAFE_NO_PADDING), '\0');
+  sodium_bin2base64(out.data(), out.size(), data, n, sodium_base64_VARIANT_URLSAFE_NO_PADDING);
+  out.resize(std::strlen(out.c_str()));
+  return out;
+}
+
+bool from_base64url(std::string_view text, std::string* out, std::size_t max_bytes) {
+  out->assign(max_bytes, '\0');
+  std::size_t n = 0;
+  if (sodium_base642bin(reinterpret_cast<unsigned char*>(out->data()), max_bytes, text.data(), text.size(), nullptr, &n,
+                        nullptr, sodium_base64_VARIANT_URLSAFE_NO_PADDING) != 0)
+    return false;
+  out->resize(n);
+  return true;
+}
+
+std::string device_mac(const std::string& key, const std::string& username, const std::string& nonce) {
+  const std::string message = username + '\n' + nonce;
+  unsigned char mac[crypto_auth_BYTES];
+  crypto_auth(mac, reinterpret_cast<const unsigned char*>(message.data()), message.size(),
+              reinterpret_cast<const unsigned char*>(key.data()));
+  return std::string(reinterpret_cast<const char*>(mac), sizeof mac);
+}
+
+}  // namespace
+
+std::string make_device_cookie(const std::string& key, const std::string& username) {
+  init_crypto();
+  if (key.size() < crypto_auth_KEYBYTES) throw std::invalid_argument("device cookie key too short");
+  unsigned char nonce[16];
+  randombytes_buf(nonce, sizeof nonce);
+  const std::string n(reinterpret_cast<const char*>(nonce), sizeof nonce);
+  const std::string mac = device_mac(key, username, n);
+  return base64url(reinterpret_cast<const unsigned char*>(username.data()), username.size()) + "." +
+         base64url(nonce, sizeof nonce) + "." +
+         base64url(reinterpret_cast<const unsigned char*>(mac.data()), mac.size());
+}
+
+std::string device_cookie_nonce(const std::string& key, std::string_view cookie, const std::string& username) {
+  init_crypto();
+  if (key.size() < crypto_auth_KEYBYTES || cookie.empty() || cookie.size() > 256) return "";
+  const auto a = cookie.find('.');
+  const auto b = a == std::string_view::npos ? a : cookie.find('.', a + 1);
+  if (b == std::string_view::npos) return "";
+  std::string name, nonce, mac;
+  if (!from_base64url(cookie.substr(0, a), &name, 128) || !from_base64url(cookie.substr(a + 1, b - a - 1), &nonce, 64) ||
+      !from_base64url(cookie.substr(b + 1), &mac, 64))
+    return "";
+  if (name != username || nonce.size() != 16 || mac.size() != crypto_auth_BYTES) return "";
+  const std::string expected = device_mac(key, username, nonce);
+  if (sodium_memcmp(expected.data(), mac.data(), mac.size()) != 0) return "";
+  return std::string(cookie.substr(a + 1, b - a - 1));
 }
 
 double FailureThrottle::wait_s(const std::string& key, clock::time_point now) {

@@ -4,6 +4,8 @@
 // Schema, blob layout, durability and backup: docs/storage.md.
 #include "sqlite.h"
 
+#include <sodium.h>
+
 #include <algorithm>
 #include <array>
 #include <cstdint>
@@ -1007,6 +1009,32 @@ class SqliteStore final : public Store {
       Database& db = writer_->db;
       db.cached("DELETE FROM runs WHERE id = ?")->bind(1, run_id).run();
       return db.changes() > 0;
+    });
+  }
+
+  std::string server_secret(const std::string& name, std::size_t bytes) override {
+    return guarded("server secret " + name, [&] {
+      std::lock_guard lock(writer_->mutex);
+      Database& db = writer_->db;
+      Transaction tx(db);
+      std::string value;
+      {
+        auto s = db.cached("SELECT value FROM server_secrets WHERE name = ?");
+        s->bind(1, name);
+        if (s->step()) {
+          const auto b = s->blob(0);
+          value.assign(reinterpret_cast<const char*>(b.data()), b.size());
+        }
+      }
+      if (value.size() != bytes) {
+        value.resize(bytes);
+        randombytes_buf(value.data(), bytes);
+        auto s = db.cached("INSERT OR REPLACE INTO server_secrets (name, value) VALUES (?, ?)");
+        s->bind(1, name).bind_blob(2, std::span<const unsigned char>(reinterpret_cast<const unsigned char*>(value.data()), bytes));
+        s->run();
+      }
+      tx.commit();
+      return value;
     });
   }
 

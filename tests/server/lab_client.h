@@ -37,7 +37,14 @@ inline std::string migrations_dir() {
 struct Reply {
   int status = 0;
   std::string body;
-  std::map<std::string, std::string> headers;
+  std::map<std::string, std::string> headers;   // the first of each name (Set-Cookie: the session's)
+  std::vector<std::string> set_cookies;          // every Set-Cookie
+  // "name=value" of the Set-Cookie of that name, or "".
+  std::string cookie(const std::string& name) const {
+    for (const auto& c : set_cookies)
+      if (c.rfind(name + "=", 0) == 0) return c.substr(0, c.find(';'));
+    return "";
+  }
   json js() const { return json::parse(body, nullptr, false); }
 };
 
@@ -86,7 +93,11 @@ class HttpClient {
     Reply r;
     r.status = static_cast<int>(res.result_int());
     r.body = res.body();
-    for (auto& f : res) r.headers[std::string(f.name_string())] = std::string(f.value());
+    for (auto& f : res) {
+      const std::string name(f.name_string());
+      if (name == "Set-Cookie") r.set_cookies.emplace_back(f.value());
+      r.headers.emplace(name, std::string(f.value()));
+    }
     beast::error_code ec;
     stream.socket().shutdown(tcp::socket::shutdown_both, ec);
     return r;
@@ -108,7 +119,11 @@ class HttpClient {
     auto res = parser.release();
     r.status = static_cast<int>(res.result_int());
     r.body = res.body();
-    for (auto& f : res) r.headers[std::string(f.name_string())] = std::string(f.value());
+    for (auto& f : res) {
+      const std::string name(f.name_string());
+      if (name == "Set-Cookie") r.set_cookies.emplace_back(f.value());
+      r.headers.emplace(name, std::string(f.value()));
+    }
     return r;
   }
   Reply get(const std::string& t) { return request(http::verb::get, t); }
@@ -116,13 +131,17 @@ class HttpClient {
   Reply post(const std::string& t, const json& body) { return request(http::verb::post, t, body.dump()); }
   Reply del(const std::string& t) { return request(http::verb::delete_, t); }
 
-  // Signs in and keeps the session cookie.
+  // Signs in (with the device cookie of an earlier sign-in, as a browser sends it to
+  // /api/login) and keeps the session and device cookies.
   Reply login(const std::string& user, const std::string& password) {
-    Reply r = post("/api/login", json{{"username", user}, {"password", password}});
-    auto it = r.headers.find("Set-Cookie");
-    if (it != r.headers.end()) cookie = it->second.substr(0, it->second.find(';'));
+    std::map<std::string, std::string> extra;
+    if (!device.empty()) extra["Cookie"] = device + (cookie.empty() ? "" : "; " + cookie);
+    Reply r = request(http::verb::post, "/api/login", json{{"username", user}, {"password", password}}.dump(), extra);
+    if (auto s = r.cookie("maglev_session"); !s.empty()) cookie = s;
+    if (auto d = r.cookie("maglev_device"); !d.empty()) device = d;
     return r;
   }
+  std::string device;   // "maglev_device=..." once signed in
 
  private:
   unsigned short port_;

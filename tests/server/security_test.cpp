@@ -764,3 +764,42 @@ TEST_F(Hardened, ASimulationThatDivergesEndsItsSessionNotTheServer) {
   EXPECT_EQ(replay.js()["matches"], true) << replay.body;
   expect_serving();
 }
+
+// OWASP's device cookies: a browser that signed in as a user before is throttled on its own
+// failures only, so an address that sprays guesses (a class behind one NAT: here 127.0.0.2)
+// slows down every other sign-in from it but not that user's.
+TEST_F(Hardened, ABrowserThatSignedInBeforeIsNotHeldBackByGuessesFromItsAddress) {
+  maglev::server::ServerOptions o;
+  o.login_free_failures_per_address = 6;
+  start(o);
+  HttpClient ana(server->port(), "127.0.0.2");
+  auto first = ana.login("ana", "ana-password");
+  ASSERT_EQ(first.status, 200);
+  ASSERT_FALSE(ana.device.empty());
+  std::string device_set;
+  for (const auto& c : first.set_cookies)
+    if (c.rfind("maglev_device=", 0) == 0) device_set = c;
+  EXPECT_NE(device_set.find("Path=/api/login"), std::string::npos) << device_set;
+  EXPECT_NE(device_set.find("HttpOnly"), std::string::npos) << device_set;
+  EXPECT_EQ(ana.post("/api/logout").status, 200);
+  // the same address sprays guesses until it waits
+  HttpClient sprayer(server->port(), "127.0.0.2");
+  for (int i = 0; i <= 6; ++i) sprayer.login("user" + std::to_string(i), "guess");
+  EXPECT_EQ(sprayer.login("ben", "ben-password").status, 429) << "a browser without a device cookie waits";
+  // ana's browser, with its device cookie, signs in
+  EXPECT_EQ(ana.login("ana", "ana-password").status, 200);
+  // ana's device cookie says nothing for another name, and a forged one nothing at all
+  HttpClient borrowed(server->port(), "127.0.0.2");
+  borrowed.device = ana.device;
+  EXPECT_EQ(borrowed.login("ben", "ben-password").status, 429);
+  HttpClient forged(server->port(), "127.0.0.2");
+  forged.device = ana.device.substr(0, ana.device.size() - 4) + "AAAA";
+  EXPECT_EQ(forged.login("ana", "ana-password").status, 429);
+  // failures with the device cookie count for that browser: it waits after its own free ones,
+  // while ana's other browsers do not
+  HttpClient stolen(server->port(), "127.0.0.3");
+  stolen.device = ana.device;
+  for (int i = 0; i <= server->options.login_free_failures; ++i) EXPECT_EQ(stolen.login("ana", "guess").status, 401) << i;
+  EXPECT_EQ(stolen.login("ana", "ana-password").status, 429);
+  EXPECT_EQ(HttpClient(server->port(), "127.0.0.1").login("ana", "ana-password").status, 200);
+}

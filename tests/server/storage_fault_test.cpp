@@ -86,6 +86,7 @@ class FaultyStore final : public Store {
   TraceExtent trace_extent(std::int64_t run) override { return inner_->trace_extent(run); }
   std::int64_t stored_bytes(std::int64_t owner) override { return inner_->stored_bytes(owner); }
   bool delete_run(std::int64_t run) override { return inner_->delete_run(run); }
+  std::string server_secret(const std::string& name, std::size_t bytes) override { return inner_->server_secret(name, bytes); }
   void backup_to(const std::filesystem::path& p) override { inner_->backup_to(p); }
   std::string integrity_check() override { return inner_->integrity_check(); }
   int schema_version() override { return inner_->schema_version(); }

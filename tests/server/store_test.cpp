@@ -158,7 +158,7 @@ TEST(StoreMigrations, AppliedAndUserVersionSet) {
     EXPECT_EQ(scalar(db, "PRAGMA user_version"), latest);
     for (const char* table : {"users", "tokens", "runs", "run_changes", "trace_chunks", "courses", "enrolments",
                               "assignments", "submissions", "grades", "grade_overrides", "grading_jobs",
-                              "grading_job_items"})
+                              "grading_job_items", "server_secrets"})
       EXPECT_TRUE(has_table(db, table)) << table;
     auto mode = db.prepare("PRAGMA journal_mode");
     ASSERT_TRUE(mode.step());
@@ -1001,6 +1001,42 @@ TEST(StoreTiming, TenSecondRunAtOneKilohertzSanity) {
   const double ms = ms_since(t0);
   std::printf("[ sanity   ] a 10 s run at 1 kHz (10 chunks of 1000 x 8) saved in %.2f ms\n", ms);
   EXPECT_EQ(store->trace_chunks(id).size(), 10u);
+}
+
+
+// Migration 0003 on a database of schema 2 with data: the tokens keep working and get ids, each
+// run's stored bytes are its document's and chunks' bytes, and the server's secrets are kept.
+TEST(StoreMigrations, ThreeKeepsTokensAndCountsStoredBytes) {
+  TempDir dir;
+  const auto v2 = dir / "v2";
+  fs::create_directories(v2);
+  for (const char* m : {"0001_initial.sql", "0002_courses.sql"}) fs::copy_file(migrations_dir() / m, v2 / m);
+  const auto file = dir / "lab.db";
+  open_sqlite_store(file, v2);   // schema 2
+  {
+    auto db = raw(file);
+    db.exec("INSERT INTO users (id, username, role, password_hash, created_at_ms) VALUES (1, 'ada', 'student', 'h', 0);"
+            "INSERT INTO tokens (hash, user_id, kind, expires_at_ms) VALUES ('abc', 1, 'api', 9999999999999);"
+            "INSERT INTO runs (id, owner_id, document, preset, controller_type, rig, sample_time_s, samples_planned, "
+            "columns, column_count, started_at_ms, software_version) VALUES (1, 1, '{\"x\":1}', 'p', 'pd', 'sim:p', "
+            "0.001, 2, '[\"t_s\"]', 1, 0, 'v');"
+            "INSERT INTO trace_chunks (run_id, chunk_index, first_sample, sample_count, data) VALUES (1, 0, 0, 2, zeroblob(16));",
+            "test data");
+  }
+  auto store = open_sqlite_store(file, migrations_dir());
+  EXPECT_EQ(store->schema_version(), latest_migration(migrations_dir()));
+  const auto t = store->find_token("abc", 0);
+  ASSERT_TRUE(t);
+  EXPECT_GT(t->id, 0);
+  EXPECT_EQ(t->created_at_ms, 0);
+  EXPECT_EQ(store->list_tokens(1, 0).size(), 1u);
+  EXPECT_EQ(store->stored_bytes(1), 7 + 16);   // {"x":1} and the chunk
+  const auto secret = store->server_secret("device_cookie", 32);
+  EXPECT_EQ(secret.size(), 32u);
+  EXPECT_EQ(open_sqlite_store(file, migrations_dir())->server_secret("device_cookie", 32), secret) << "kept across opens";
+  // a new password ends every token of the user
+  store->set_password_hash(1, "new");
+  EXPECT_FALSE(store->find_token("abc", 0));
 }
 
 }  // namespace

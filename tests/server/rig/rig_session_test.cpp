@@ -133,7 +133,7 @@ struct RigLab {
     HttpClient c(server->port());
     auto r = c.request(http::verb::post, "/api/login", json{{"username", user}, {"password", "pw-" + user + "-123"}}.dump());
     EXPECT_EQ(r.status, 200) << r.body;
-    c.cookie = r.headers["Set-Cookie"].substr(0, r.headers["Set-Cookie"].find(';'));
+    c.cookie = r.cookie("maglev_session");
     return c;
   }
   // Waits until GET /api/rigs shows the rig in `state`; returns the rig's JSON.
@@ -353,7 +353,7 @@ TEST(RigSession, ServerKilledTheRigWatchdogZeroesTheOutput) {
   HttpClient c(server.port);
   auto r = c.request(http::verb::post, "/api/login", json{{"username", "student"}, {"password", password}}.dump());
   ASSERT_EQ(r.status, 200) << r.body;
-  c.cookie = r.headers["Set-Cookie"].substr(0, r.headers["Set-Cookie"].find(';'));
+  c.cookie = r.cookie("maglev_session");
   for (int i = 0; i < 200 && c.request(http::verb::get, "/api/rigs/cauca-1").js().value("state", "") != "online"; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   c.request(http::verb::post, "/api/rigs/cauca-1/queue");

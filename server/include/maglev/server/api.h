@@ -124,6 +124,7 @@ class App {
   TrustedProxies proxies_;
   FailureThrottle sign_in_throttle_;
   FailureThrottle join_throttle_{20000};
+  std::string device_key_;             // signs the device cookies (Store::server_secret)
   std::atomic<int> replays_running_{0};
   std::string security_policy_;        // the Content-Security-Policy header's value
   RigManager* rigs_ = nullptr;

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <unordered_map>
 
 namespace maglev::server {
@@ -34,6 +35,16 @@ std::string check_username_rules(const std::string& username);
 // A dummy argon2id check at the given cost, for a sign-in with an unknown user name: it takes as
 // long as a real one, so the answer's timing does not tell which names exist.
 void verify_dummy_password(const std::string& password, HashCost cost);
+
+// Device cookies (OWASP Authentication Cheat Sheet: "slow down online guessing attacks with
+// device cookies"). A successful sign-in gives the browser a cookie that says "this browser
+// signed in as NAME before", signed with the server's key (HMAC-SHA-512/256, crypto_auth). A
+// later sign-in that carries a valid one for its name is throttled on that cookie alone, so that
+// guesses from the same address (a class behind one NAT, everyone behind a proxy) cannot hold the
+// user back. The value is base64url(name).base64url(nonce).base64url(mac).
+std::string make_device_cookie(const std::string& key, const std::string& username);
+// The cookie's nonce (base64url) when it is a valid device cookie for username, else "".
+std::string device_cookie_nonce(const std::string& key, std::string_view cookie, const std::string& username);
 
 // Growing delays after failures, per key (OWASP Authentication Cheat Sheet, "Protect against
 // automated attacks"): the first `free_failures` failures of a key cost nothing; after that each

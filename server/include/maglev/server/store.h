@@ -199,6 +199,10 @@ class Store {
   // Deletes the run with its changes and trace. Returns false when there was no such run.
   virtual bool delete_run(std::int64_t run_id) = 0;
 
+  // A secret of the server (`bytes` random bytes, made and stored on its first use and the same
+  // ever after): the key of the device cookies. Several servers on one database share it.
+  virtual std::string server_secret(const std::string& name, std::size_t bytes) = 0;
+
   // Online backup of the whole database into a new file (SQLite backup API). Safe while
   // sessions write.
   virtual void backup_to(const std::filesystem::path& destination) = 0;
