@@ -8,7 +8,6 @@ target_link_libraries(sim_benchmark PRIVATE maglev_sim maglev_test_paths benchma
 find_package(Boost 1.81 REQUIRED COMPONENTS system)
 find_package(Threads REQUIRED)
 add_executable(load_generator load_generator.cpp)
-target_compile_definitions(load_generator PRIVATE BOOST_BEAST_USE_STD_STRING_VIEW)
 target_link_libraries(load_generator PRIVATE Boost::system Threads::Threads nlohmann_json::nlohmann_json maglev_warnings)
 
 # The SQLite store: saving a run and listing runs among 100,000 (Google Benchmark).

@@ -5,10 +5,7 @@
 find_package(Threads REQUIRED)
 file(GLOB MAGLEV_GRADING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(maglev_grading STATIC ${MAGLEV_GRADING_SOURCES})
-target_include_directories(maglev_grading PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
-                           # the experiment parser's strict JSON reader (header-only, internal to
-                           # maglev_control_config), so that spec errors read like document errors
-                           PRIVATE ${PROJECT_SOURCE_DIR}/control/config/src)
+target_include_directories(maglev_grading PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_definitions(maglev_grading PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}")
 target_link_libraries(maglev_grading PUBLIC maglev_sim maglev_control_config nlohmann_json::nlohmann_json
                       Threads::Threads PRIVATE maglev_warnings)

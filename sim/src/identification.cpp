@@ -8,7 +8,7 @@
 // controller's model (m, g, R, and for c1-step a, b); never the true plant's parameters.
 #include "maglev/sim/identification.h"
 
-#include "../../control/config/src/json_reader.h"
+#include "maglev/config/issues.h"
 #include "maglev/control/loop.h"
 #include "maglev/control/state_feedback.h"
 #include "maglev/sim/simulated_rig.h"
@@ -28,7 +28,7 @@ namespace ctl = maglev::control;
 using config::ConfigError;
 using config::ConfigIssue;
 using config::json;
-using namespace config::detail;
+using namespace config;
 
 namespace {
 
@@ -335,14 +335,159 @@ std::optional<config::Experiment> probe(const json& plant, double Ts, const json
   }
 }
 
+// The plant block of an identification document, probed as an experiment's.
+std::optional<config::Experiment> read_id_plant(const json* plant, const json* model, const std::string& want, Parsed& P,
+                                                json& out, Issues& issues) {
+  if (!plant) {
+    issues.add("plant", nullptr, "is required: {\"preset\": \"" + (want.empty() ? std::string("...") : want) + "\", ...}");
+    return std::nullopt;
+  }
+  if (!plant->is_object()) {
+    issues.add("plant", plant, "must be a JSON object");
+    return std::nullopt;
+  }
+  json p = *plant;
+  if (p.contains("initial_state")) {
+    issues.add("plant.initial_state", &p["initial_state"],
+               "is not accepted in an identification document: each point of the experiment sets its own starting state");
+    p.erase("initial_state");
+  }
+  const json* preset = plant->contains("preset") ? &(*plant)["preset"] : nullptr;
+  if (!want.empty() && preset && preset->is_string()) {
+    const auto names = ctl::preset_names();
+    const bool known = std::find(names.begin(), names.end(), preset->get<std::string>()) != names.end();
+    if (known && preset->get<std::string>() != want)
+      issues.add("plant.preset", preset, "the " + P.setup.type + " identification runs on preset " + want + " only");
+  }
+  P.setup.plant = p;
+  if (model && !model->is_object()) issues.add("identification.model", model, "must be a JSON object of parameter names to numbers");
+  auto ex = probe(p, P.setup.Ts, (model && model->is_object()) ? model : nullptr, issues);
+  if (ex) {
+    json pe = ex->document["plant"];
+    pe.erase("initial_state");
+    out["plant"] = pe;
+    if (ex->plant.preset == want || want.empty()) P.model = ex->controller_model->clone();
+  }
+  return ex;
+}
+
+// What the fields of one identification type are read with.
+struct IdFields {
+  ObjectReader& id;
+  Parsed& P;
+  json& iout;
+  Issues& issues;
+  Range gaps;              // where a point may be: within the travel, off the stops
+  std::string gap_what;
+  double settle_default = 2.0, average_default = 1.0;
+};
+
+void read_equilibrium_sweep(IdFields& F) {
+  F.P.points = read_list(F.id, "gaps_m", {0.0015, 0.0025, 0.0035, 0.0045, 0.0055, 0.0065, 0.0075}, F.gaps, F.gap_what, 2,
+                         F.issues);
+  if (F.P.points.size() >= 2 && !has_two_distinct(F.P.points))
+    F.issues.add(F.id.child("gaps_m"), F.id.get("gaps_m"), "must hold at least two different gaps (a line is fitted)");
+  F.iout["gaps_m"] = F.P.points;
+}
+
+void read_amplifier_map(IdFields& F) {
+  F.P.points = read_list(F.id, "inputs", linspace(0.1, 1.0, 10), between(0.0, 1.0), "a normalized duty", 2, F.issues);
+  F.iout["inputs"] = F.P.points;
+  F.settle_default = 0.5;
+  F.average_default = 0.1;
+  F.P.current_threshold_A = F.id.number("current_threshold_A", 0.005, positive());
+  F.iout["current_threshold_A"] = num_or_null(F.P.current_threshold_A);
+}
+
+void read_static_sweep(IdFields& F) {
+  Parsed& P = F.P;
+  P.points = read_list(F.id, "heights_m", linspace(0.0033, 0.0382, 10), F.gaps, F.gap_what, 2, F.issues);
+  if (P.points.size() >= 2 && !has_two_distinct(P.points))
+    F.issues.add(F.id.child("heights_m"), F.id.get("heights_m"), "must hold at least two different heights (a line is fitted)");
+  F.iout["heights_m"] = P.points;
+  P.holding = F.id.choice("controller", {"fl-pi", "fl-switched"}, std::string("fl-pi"));
+  F.iout["controller"] = P.holding;
+  F.settle_default = 5.0;
+  F.average_default = 5.0;
+  // Heights the controller's model cannot hold within the input limit.
+  if (P.model && !P.holding.empty())
+    for (size_t k = 0; k < P.points.size(); ++k) {
+      ctl::Vector x(P.model->states());
+      double u = 0.0;
+      const json hv = P.points[k];
+      if (P.model->equilibrium_at(P.points[k], x.data(), u) && u > P.model->input_max())
+        F.issues.add(index_path(F.id.child("heights_m"), k), &hv,
+                     "the model needs u = " + num_text(u) + " V to hold this height, beyond the input limit " +
+                         num_text(P.model->input_max()) + " V");
+    }
+}
+
+void read_c1_step(IdFields& F) {
+  Parsed& P = F.P;
+  P.kp = F.id.number("kp", 1124.0, {0.0, 1e5, true, false});
+  P.from_m = F.id.number("from_m", 0.01, F.gaps);
+  P.to_m = F.id.number("to_m", 0.02, F.gaps);
+  if (!std::isnan(P.from_m) && !std::isnan(P.to_m) && P.from_m == P.to_m)
+    F.issues.add(F.id.child("to_m"), F.id.get("to_m"), "must differ from from_m (a step is needed)");
+  const auto sm = F.id.integer("smoothing_samples", 5, 1, 101);
+  if (sm && *sm % 2 == 0)
+    F.issues.add(F.id.child("smoothing_samples"), F.id.get("smoothing_samples"), "must be odd (a centred moving average)");
+  P.smoothing = sm ? static_cast<int>(*sm) : 1;
+  F.iout["kp"] = num_or_null(P.kp);
+  F.iout["from_m"] = num_or_null(P.from_m);
+  F.iout["to_m"] = num_or_null(P.to_m);
+  F.iout["smoothing_samples"] = P.smoothing;
+  F.settle_default = 1.0;
+}
+
+// settle_s and duration_s (c1-step), or settle_s and average_s for each point.
+void read_id_timing(IdFields& F) {
+  Parsed& P = F.P;
+  if (P.setup.type == "c1-step") {
+    P.settle_s = F.id.number("settle_s", F.settle_default, {0.2, 600.0, false, false});
+    P.duration_s = F.id.number("duration_s", 3.0, {1.0, 600.0, false, false});
+    F.iout["settle_s"] = num_or_null(P.settle_s);
+    F.iout["duration_s"] = num_or_null(P.duration_s);
+    return;
+  }
+  P.settle_s = F.id.number("settle_s", F.settle_default, {0.0, 600.0, false, false});
+  P.average_s = F.id.number("average_s", F.average_default, {0.0, 600.0, true, false});
+  F.iout["settle_s"] = num_or_null(P.settle_s);
+  F.iout["average_s"] = num_or_null(P.average_s);
+  if (std::isfinite(P.average_s) && std::isfinite(P.setup.Ts) && P.average_s < P.setup.Ts)
+    F.issues.add(F.id.child("average_s"), F.id.get("average_s"), "must be at least one sample time (" + num_text(P.setup.Ts) + " s)");
+  const double total = static_cast<double>(P.points.size()) * (P.settle_s + P.average_s);
+  if (std::isfinite(total) && total > kMaxTotal_s)
+    F.issues.add("identification", nullptr,
+                 "the points take " + num_text(total) + " s of simulated time; at most " + num_text(kMaxTotal_s) +
+                     " s: fewer points or shorter settle_s/average_s");
+}
+
+// The fields of the identification's type, checked against the true rig's travel (plant.parameters
+// may move the stops; the preset's when the plant block is refused).
+void read_id_fields(ObjectReader& id, const std::string& want, const std::optional<config::Experiment>& ex, Parsed& P,
+                    json& iout, Issues& issues) {
+  const auto fallback = ctl::make_nominal_model(want);
+  const ctl::NominalModel& travel = (ex && ex->plant.preset == want) ? *ex->plant.model : *fallback;
+  const double lo = travel.gap_min_m(), hi = travel.gap_max_m();
+  const double margin = want == "cauca-lowcost" ? kStopMarginCauca_m : kStopMarginEcp_m;
+  IdFields F{id, P, iout, issues, between(lo + margin, hi - margin),
+             "within the travel [" + num_text(lo) + ", " + num_text(hi) + "] m, at least " + num_text(margin * 1e3) +
+                 " mm from either stop"};
+  const std::string& t = P.setup.type;
+  if (t == "equilibrium-sweep") read_equilibrium_sweep(F);
+  else if (t == "amplifier-map") read_amplifier_map(F);
+  else if (t == "static-sweep") read_static_sweep(F);
+  else read_c1_step(F);
+  read_id_timing(F);
+}
+
 Parsed parse(const json& doc) {
   Issues issues;
   ObjectReader top(doc, "", issues);
   if (!top.ok()) issues.throw_if_any();
   Parsed P;
   json out = json::object();
-
-  // ---- sample time, name, description
   P.setup.Ts = top.number("sample_time_s", 1e-3, between(config::kMinSampleTime_s, config::kMaxSampleTime_s));
   out["sample_time_s"] = num_or_null(P.setup.Ts);
   for (const char* key : {"name", "description"})
@@ -350,138 +495,22 @@ Parsed parse(const json& doc) {
       if (!v->is_string()) issues.add(key, v, "must be a string");
       else out[key] = *v;
     }
-
-  // ---- identification: type (first: it decides the preset)
+  // The type first: it decides the preset.
   const json* idj = top.get("identification");
   std::optional<ObjectReader> id;
   if (!idj) {
-    issues.add("identification", nullptr,
-               "is required: {\"type\": one of " + join(identification_types()) + ", ...}");
+    issues.add("identification", nullptr, "is required: {\"type\": one of " + join(identification_types()) + ", ...}");
   } else {
     id.emplace(*idj, "identification", issues);
     if (id->ok()) P.setup.type = id->choice("type", identification_types(), std::nullopt);
   }
   const std::string want = P.setup.type.empty() ? "" : preset_for(P.setup.type);
-
-  // ---- plant
-  const json* plant = top.get("plant");
-  std::optional<config::Experiment> ex;
   const json* model = (id && id->ok()) ? id->get("model") : nullptr;
-  if (!plant) {
-    issues.add("plant", nullptr, "is required: {\"preset\": \"" + (want.empty() ? std::string("...") : want) + "\", ...}");
-  } else if (!plant->is_object()) {
-    issues.add("plant", plant, "must be a JSON object");
-  } else {
-    json p = *plant;
-    if (p.contains("initial_state")) {
-      issues.add("plant.initial_state", &p["initial_state"],
-                 "is not accepted in an identification document: each point of the experiment sets "
-                 "its own starting state");
-      p.erase("initial_state");
-    }
-    const json* preset = plant->contains("preset") ? &(*plant)["preset"] : nullptr;
-    if (!want.empty() && preset && preset->is_string()) {
-      const auto names = ctl::preset_names();
-      const bool known = std::find(names.begin(), names.end(), preset->get<std::string>()) != names.end();
-      if (known && preset->get<std::string>() != want)
-        issues.add("plant.preset", preset,
-                   "the " + P.setup.type + " identification runs on preset " + want + " only");
-    }
-    P.setup.plant = p;
-    if (model && !model->is_object())
-      issues.add("identification.model", model, "must be a JSON object of parameter names to numbers");
-    ex = probe(p, P.setup.Ts, (model && model->is_object()) ? model : nullptr, issues);
-    if (ex) {
-      json pe = ex->document["plant"];
-      pe.erase("initial_state");
-      out["plant"] = pe;
-      if (ex->plant.preset == want || want.empty()) P.model = ex->controller_model->clone();
-    }
-  }
+  const auto ex = read_id_plant(top.get("plant"), model, want, P, out, issues);
   if (model && model->is_object()) P.setup.model = *model;
-
-  // ---- the type's fields
   json iout = {{"type", P.setup.type}};
   if (id && id->ok() && !P.setup.type.empty()) {
-    // The travel is the true rig's (plant.parameters may move the stops); the preset's when the
-    // plant block is refused.
-    const auto fallback = ctl::make_nominal_model(want);
-    const ctl::NominalModel& travel = (ex && ex->plant.preset == want) ? *ex->plant.model : *fallback;
-    const double lo = travel.gap_min_m(), hi = travel.gap_max_m();
-    const bool cauca = want == "cauca-lowcost";
-    const double margin = cauca ? kStopMarginCauca_m : kStopMarginEcp_m;
-    const Range gaps = between(lo + margin, hi - margin);
-    const std::string gap_what = "within the travel [" + num_text(lo) + ", " + num_text(hi) + "] m, at least " +
-                                 num_text(margin * 1e3) + " mm from either stop";
-    const std::string& t = P.setup.type;
-    double settle_default = 2.0, average_default = 1.0;
-    if (t == "equilibrium-sweep") {
-      P.points = read_list(*id, "gaps_m", {0.0015, 0.0025, 0.0035, 0.0045, 0.0055, 0.0065, 0.0075}, gaps,
-                           gap_what, 2, issues);
-      if (P.points.size() >= 2 && !has_two_distinct(P.points))
-        issues.add(id->child("gaps_m"), id->get("gaps_m"), "must hold at least two different gaps (a line is fitted)");
-      iout["gaps_m"] = P.points;
-    } else if (t == "amplifier-map") {
-      P.points = read_list(*id, "inputs", linspace(0.1, 1.0, 10), between(0.0, 1.0),
-                           "a normalized duty", 2, issues);
-      iout["inputs"] = P.points;
-      settle_default = 0.5;
-      average_default = 0.1;
-      P.current_threshold_A = id->number("current_threshold_A", 0.005, positive());
-      iout["current_threshold_A"] = num_or_null(P.current_threshold_A);
-    } else if (t == "static-sweep") {
-      P.points = read_list(*id, "heights_m", linspace(0.0033, 0.0382, 10), gaps, gap_what, 2, issues);
-      if (P.points.size() >= 2 && !has_two_distinct(P.points))
-        issues.add(id->child("heights_m"), id->get("heights_m"), "must hold at least two different heights (a line is fitted)");
-      iout["heights_m"] = P.points;
-      P.holding = id->choice("controller", {"fl-pi", "fl-switched"}, std::string("fl-pi"));
-      iout["controller"] = P.holding;
-      settle_default = 5.0;
-      average_default = 5.0;
-      // Heights the controller's model cannot hold within the input limit.
-      if (P.model && !P.holding.empty())
-        for (size_t k = 0; k < P.points.size(); ++k) {
-          ctl::Vector x(P.model->states());
-          double u = 0.0;
-          const json hv = P.points[k];
-          if (P.model->equilibrium_at(P.points[k], x.data(), u) && u > P.model->input_max())
-            issues.add(index_path(id->child("heights_m"), k), &hv,
-                       "the model needs u = " + num_text(u) + " V to hold this height, beyond the input limit " +
-                           num_text(P.model->input_max()) + " V");
-        }
-    } else {   // c1-step
-      P.kp = id->number("kp", 1124.0, {0.0, 1e5, true, false});
-      P.from_m = id->number("from_m", 0.01, gaps);
-      P.to_m = id->number("to_m", 0.02, gaps);
-      if (!std::isnan(P.from_m) && !std::isnan(P.to_m) && P.from_m == P.to_m)
-        issues.add(id->child("to_m"), id->get("to_m"), "must differ from from_m (a step is needed)");
-      const auto sm = id->integer("smoothing_samples", 5, 1, 101);
-      if (sm && *sm % 2 == 0) issues.add(id->child("smoothing_samples"), id->get("smoothing_samples"), "must be odd (a centred moving average)");
-      P.smoothing = sm ? static_cast<int>(*sm) : 1;
-      iout["kp"] = num_or_null(P.kp);
-      iout["from_m"] = num_or_null(P.from_m);
-      iout["to_m"] = num_or_null(P.to_m);
-      iout["smoothing_samples"] = P.smoothing;
-      settle_default = 1.0;
-    }
-    if (t == "c1-step") {
-      P.settle_s = id->number("settle_s", settle_default, {0.2, 600.0, false, false});
-      P.duration_s = id->number("duration_s", 3.0, {1.0, 600.0, false, false});
-      iout["settle_s"] = num_or_null(P.settle_s);
-      iout["duration_s"] = num_or_null(P.duration_s);
-    } else {
-      P.settle_s = id->number("settle_s", settle_default, {0.0, 600.0, false, false});
-      P.average_s = id->number("average_s", average_default, {0.0, 600.0, true, false});
-      iout["settle_s"] = num_or_null(P.settle_s);
-      iout["average_s"] = num_or_null(P.average_s);
-      if (std::isfinite(P.average_s) && std::isfinite(P.setup.Ts) && P.average_s < P.setup.Ts)
-        issues.add(id->child("average_s"), id->get("average_s"), "must be at least one sample time (" + num_text(P.setup.Ts) + " s)");
-      const double total = static_cast<double>(P.points.size()) * (P.settle_s + P.average_s);
-      if (std::isfinite(total) && total > kMaxTotal_s)
-        issues.add("identification", nullptr,
-                   "the points take " + num_text(total) + " s of simulated time; at most " + num_text(kMaxTotal_s) +
-                       " s: fewer points or shorter settle_s/average_s");
-    }
+    read_id_fields(*id, want, ex, P, iout, issues);
     if (model && model->is_object()) iout["model"] = *model;
     id->finish();
   }

@@ -1,6 +1,6 @@
 // The controller part of an experiment document → control::Controller, and the papers'
 // named designs ("from_paper" shortcuts).
-#include "json_reader.h"
+#include "maglev/config/issues.h"
 
 #include "maglev/config/controller_schema.h"
 #include "maglev/config/experiment.h"
@@ -12,9 +12,10 @@
 #include "maglev/control/place.h"
 #include "maglev/control/state_feedback.h"
 
+#include <map>
+
 namespace maglev::config {
 
-using namespace detail;
 namespace ctl = maglev::control;
 
 json paper_designs(const std::string& preset) {
@@ -188,6 +189,324 @@ void read_gain(ObjectReader& r, const ControllerType& t, const ctl::NominalModel
   }
 }
 
+// What every law's builder reads with: the parameters (the paper's design overlaid with the
+// document's), the expanded parameters written as they are read, the law's row of the parameter
+// table, and the model and sample time.
+struct LawReader {
+  ObjectReader& r;
+  json& out;
+  const ControllerType& spec;
+  const ctl::NominalModel& model;
+  double Ts;
+  const json& params;
+  const std::string& ppath;
+  Issues& issues;
+  std::unique_ptr<ctl::Controller> result;
+
+  // A number with its default and limits from the table.
+  double num(const std::string& key) {
+    const auto& p = param(spec, key);
+    const double v = r.number(key, number_default(p), range_of(p));
+    out[key] = v;
+    return v;
+  }
+  // A choice with its default from the table.
+  std::string pick(const std::string& key) {
+    const auto& p = param(spec, key);
+    const std::string v = r.choice(key, p.choices, p.default_value.is_string()
+                                                       ? std::optional<std::string>(p.default_value.get<std::string>())
+                                                       : std::nullopt);
+    out[key] = v;
+    return v;
+  }
+  Limits limits() { return read_limits(r, spec, out, issues); }
+  // Builds the law when nothing was refused; a design or parameter error is one more issue.
+  template <class Make>
+  void build(Make&& make) {
+    if (!issues.empty()) return;
+    try {
+      result = make();
+    } catch (const ctl::ParameterError& e) {
+      issues.add(ppath, &params, e.what());
+    } catch (const ctl::DesignError& e) {
+      issues.add(ppath, &params, std::string("no design: ") + e.what());
+    }
+  }
+};
+
+void build_pid(LawReader& L, const std::string& type) {
+  ctl::PidParams p;
+  p.sample_time_s = L.Ts;
+  p.Kp = L.num("Kp");
+  p.Td_s = L.num("Td_s");
+  if (type == "pid") p.Ti_s = L.num("Ti_s");
+  p.offset = L.num("offset");
+  p.error_scale = error_scale(L.pick("error_unit"));
+  p.derivative_on = L.pick("derivative_on") == "measurement" ? ctl::DerivativeOn::measurement : ctl::DerivativeOn::error;
+  p.derivative_filter_s = L.num("derivative_filter_s");
+  if (type == "pid") {
+    const std::string aw = L.pick("anti_windup");
+    p.anti_windup = aw == "none" ? ctl::AntiWindup::none
+                    : aw == "back-calculation" ? ctl::AntiWindup::back_calculation
+                                               : ctl::AntiWindup::clamping;
+    p.tracking_time_s = L.num("tracking_time_s");
+  }
+  const Limits l = L.limits();
+  p.output_min = l.min;
+  p.output_max = l.max;
+  L.build([&] { return std::make_unique<ctl::PidController>(p, type); });
+}
+
+void build_feedback_linearization(LawReader& L, const std::string& type) {
+  ctl::FeedbackLinearizationParams p;
+  p.sample_time_s = L.Ts;
+  if (L.model.preset() == "ecp-730") {
+    p.mass_kg = L.model.get("mass_kg");
+    p.gravity_m_s2 = L.model.get("gravity_m_s2");
+    p.a_m = L.model.get("a_m");
+    p.b_V_N_m4 = L.model.get("b_V_N_m4");
+    p.c1_per_s = L.model.get("c1_per_s");
+  }
+  p.k1 = L.num("k1");
+  p.k2 = L.num("k2");
+  p.h1 = L.num("h1");
+  p.h2 = L.num("h2");
+  ctl::FlMode mode = ctl::FlMode::fl;
+  if (type != "feedback-linearization") {
+    mode = type == "fl-pi" ? ctl::FlMode::fl_pi : ctl::FlMode::fl_switched;
+    p.kp = L.num("kp");
+    p.ki = L.num("ki");
+  }
+  if (type == "fl-switched") {
+    p.lead_gain = L.num("lead_gain");
+    p.lead_zero_rad_s = L.num("lead_zero_rad_s");
+    p.lead_pole_rad_s = L.num("lead_pole_rad_s");
+    p.e_band_m = L.num("e_band_m");
+    p.de_band_m_per_s = L.num("de_band_m_per_s");
+  }
+  const Limits l = L.limits();
+  p.output_min = l.min;
+  p.output_max = l.max;
+  L.build([&] { return std::make_unique<ctl::FeedbackLinearizationController>(p, mode); });
+}
+
+void build_lqr_integral_observer(LawReader& L, const std::string&) {
+  ctl::LqrIntegralObserverParams p;
+  p.sample_time_s = L.Ts;
+  const auto n = static_cast<Eigen::Index>(param(L.spec, "observer_poles").length.value_or(0)) + 1;
+  p.operating_gap_m = L.num("operating_gap_m");
+  read_gain(L.r, L.spec, L.model, p.operating_gap_m, true, p.K, p.Q, p.Q_full, p.R, L.out, L.issues);
+  if (const json* op = L.r.get("observer_poles")) {
+    auto poles = read_poles(*op, L.r.child("observer_poles"), L.issues);
+    if (poles && poles->size() != n - 1)
+      L.issues.add(L.r.child("observer_poles"), op, "must have " + std::to_string(n - 1) +
+                                                        " poles (one per unmeasured state of " + L.model.preset() + ")");
+    else if (poles) p.observer_poles = *poles;
+    L.out["observer_poles"] = *op;
+  } else {
+    L.issues.add(L.r.child("observer_poles"), nullptr,
+                 "is required: " + std::to_string(n - 1) + " poles, each a number or [re, im]");
+  }
+  const Limits l = L.limits();
+  p.output_min = l.min;
+  p.output_max = l.max;
+  L.build([&] { return std::make_unique<ctl::LqrIntegralObserverController>(L.model, p); });
+}
+
+void build_state_feedback(LawReader& L, const std::string&) {
+  ctl::StateFeedbackParams p;
+  p.sample_time_s = L.Ts;
+  p.operating_gap_m = L.num("operating_gap_m");
+  read_gain(L.r, L.spec, L.model, p.operating_gap_m, false, p.K, p.Q, p.Q_full, p.R, L.out, L.issues);
+  p.velocity_filter_tau_s = L.num("velocity_filter_tau_s");
+  p.reference_form = L.pick("reference_form") == "error" ? ctl::ReferenceForm::error : ctl::ReferenceForm::equilibrium;
+  const Limits l = L.limits();
+  p.output_min = l.min;
+  p.output_max = l.max;
+  L.build([&] { return std::make_unique<ctl::StateFeedbackController>(L.model, p); });
+}
+
+// The common parameters of the two linear laws.
+ctl::LinearControllerParams linear_params(LawReader& L, double* dt) {
+  ctl::LinearControllerParams p;
+  p.sample_time_s = L.Ts;
+  p.offset = L.num("offset");
+  p.error_scale = error_scale(L.pick("error_unit"));
+  const std::string domain = L.pick("domain");
+  p.method = L.pick("discretization") == "zoh" ? ctl::Discretization::zoh : ctl::Discretization::tustin;
+  *dt = domain == "discrete" ? L.Ts : 0.0;
+  return p;
+}
+
+// Strips leading zeros of num and den, and refuses an improper or all-zero function.
+void check_proper(LawReader& L, ctl::TransferFunction& tf) {
+  auto degree = [](const ctl::Vector& c) {
+    Eigen::Index k = 0;
+    while (k < c.size() && c(k) == 0.0) ++k;
+    return k == c.size() ? Eigen::Index(-1) : c.size() - 1 - k;
+  };
+  const auto dn = degree(tf.num), dd = degree(tf.den);
+  if (dd < 0) {
+    L.issues.add(L.r.child("den"), &L.params["den"], "must not be all zeros");
+  } else if (dn > dd) {
+    L.issues.add(L.r.child("num"), &L.params["num"],
+                 "improper transfer function: numerator degree " + std::to_string(dn) + " exceeds denominator degree " +
+                     std::to_string(dd) + " (a controller must be proper)");
+  } else {
+    tf.den = tf.den.tail(dd + 1).eval();
+    if (dn >= 0) tf.num = tf.num.tail(dn + 1).eval();
+    else tf.num = ctl::Vector::Zero(1);
+  }
+}
+
+void build_transfer_function(LawReader& L, const std::string&) {
+  double dt = 0.0;
+  ctl::LinearControllerParams p = linear_params(L, &dt);
+  ctl::TransferFunction tf;
+  tf.dt = dt;
+  bool good = true;
+  for (const char* key : {"num", "den"}) {
+    const json* v = L.r.get(key);
+    if (!v) {
+      L.issues.add(L.r.child(key), nullptr, "is required: coefficients in descending powers");
+      good = false;
+      continue;
+    }
+    auto c = read_vector(*v, L.r.child(key), L.issues);
+    if (!c || c->size() == 0) {
+      if (c) L.issues.add(L.r.child(key), v, "must have at least one coefficient");
+      good = false;
+      continue;
+    }
+    (std::string(key) == "num" ? tf.num : tf.den) = *c;
+    L.out[key] = *v;
+  }
+  if (good) check_proper(L, tf);
+  L.pick("input");
+  const Limits l = L.limits();
+  p.output_min = l.min;
+  p.output_max = l.max;
+  L.build([&] { return std::make_unique<ctl::LinearController>(tf, p); });
+}
+
+// A matrix's shape for messages: "2x3".
+std::string shape(const ctl::Matrix& m) { return std::to_string(m.rows()) + "x" + std::to_string(m.cols()); }
+
+void build_state_space(LawReader& L, const std::string&) {
+  double dt = 0.0;
+  ctl::LinearControllerParams p = linear_params(L, &dt);
+  const std::string input = L.pick("input");
+  p.input = input == "error" ? ctl::LinearInput::error : ctl::LinearInput::reference_and_measurement;
+  const Eigen::Index m = input == "error" ? 1 : 2;
+  ctl::StateSpace sys;
+  sys.dt = dt;
+  std::optional<ctl::Matrix> mats[4];
+  const char* keys[4] = {"A", "B", "C", "D"};
+  for (int k = 0; k < 4; ++k) {
+    const json* v = L.r.get(keys[k]);
+    if (!v) {
+      if (k == 3) continue;   // D defaults to zero
+      L.issues.add(L.r.child(keys[k]), nullptr, "is required: a matrix (array of rows)");
+      continue;
+    }
+    mats[k] = read_matrix(*v, L.r.child(keys[k]), L.issues);
+    L.out[keys[k]] = *v;
+  }
+  if (mats[0] && mats[1] && mats[2]) {
+    const auto n = mats[0]->rows();
+    const std::string nn = std::to_string(n);
+    if (mats[0]->cols() != n) L.issues.add(L.r.child("A"), &L.params["A"], "must be square, got " + shape(*mats[0]));
+    if (mats[1]->rows() != n || mats[1]->cols() != m)
+      L.issues.add(L.r.child("B"), &L.params["B"], "must be " + nn + "x" + std::to_string(m) + " (A is " + nn + "x" + nn +
+                                                       ", input " + input + "), got " + shape(*mats[1]));
+    if (mats[2]->rows() != 1 || mats[2]->cols() != n)
+      L.issues.add(L.r.child("C"), &L.params["C"], "must be 1x" + nn + ", got " + shape(*mats[2]));
+    if (!mats[3]) {
+      mats[3] = ctl::Matrix::Zero(1, m);
+      L.out["D"] = to_json(*mats[3]);
+    } else if (mats[3]->rows() != 1 || mats[3]->cols() != m) {
+      L.issues.add(L.r.child("D"), &L.params["D"], "must be 1x" + std::to_string(m) + ", got " + shape(*mats[3]));
+    }
+    sys.A = *mats[0];
+    sys.B = *mats[1];
+    sys.C = *mats[2];
+    sys.D = *mats[3];
+  }
+  const Limits l = L.limits();
+  p.output_min = l.min;
+  p.output_max = l.max;
+  L.build([&] { return std::make_unique<ctl::LinearController>(sys, p); });
+}
+
+void build_open_loop(LawReader& L, const std::string&) {
+  const json* prof = L.r.get("profile");
+  std::unique_ptr<ctl::Reference> profile;
+  if (!prof) {
+    L.issues.add(L.r.child("profile"), nullptr,
+                 "is required: a command profile, any reference type with unitless fields (e.g. {\"type\": \"constant\", "
+                 "\"value\": 0.3})");
+  } else {
+    try {
+      json pe;
+      profile = parse_reference(*prof, 0.0, &pe, L.r.child("profile"), "");
+      L.out["profile"] = pe;
+    } catch (const ConfigError& e) {
+      for (const auto& i : e.issues()) L.issues.list().push_back(i);
+    }
+  }
+  const Limits l = L.limits();
+  L.build([&] { return std::make_unique<ctl::OpenLoopController>(std::move(profile), L.Ts, l.min, l.max); });
+}
+
+// The builder of each law, by type.
+using LawBuilder = void (*)(LawReader&, const std::string& type);
+LawBuilder builder_of(const std::string& type) {
+  static const std::map<std::string, LawBuilder> builders = {
+      {"pd", build_pid},
+      {"pid", build_pid},
+      {"feedback-linearization", build_feedback_linearization},
+      {"fl-pi", build_feedback_linearization},
+      {"fl-switched", build_feedback_linearization},
+      {"lqr-integral-observer", build_lqr_integral_observer},
+      {"state-feedback", build_state_feedback},
+      {"transfer-function", build_transfer_function},
+      {"state-space", build_state_space},
+      {"open-loop", build_open_loop},
+  };
+  auto it = builders.find(type);
+  return it == builders.end() ? nullptr : it->second;
+}
+
+// The parameters a law is built from: the paper's named design (from_paper), if any, overlaid
+// with what the document gives. Sets *from_paper to the design's name when it was found.
+json law_parameters(ObjectReader& top, const std::string& type, const ctl::NominalModel& model, std::string* from_paper,
+                    Issues& issues) {
+  json params = json::object();
+  if (const json* fp = top.get("from_paper")) {
+    std::vector<std::string> names;
+    const json designs = paper_designs(model.preset());
+    for (const auto& d : designs)
+      if (d["type"] == type) names.push_back(d["name"].get<std::string>());
+    bool found = false;
+    if (fp->is_string())
+      for (const auto& d : designs)
+        if (d["type"] == type && d["name"] == *fp) {
+          params = d["parameters"];
+          *from_paper = fp->get<std::string>();
+          found = true;
+        }
+    if (!found)
+      issues.add(top.child("from_paper"), fp,
+                 names.empty() ? "preset " + model.preset() + " has no paper design of type " + type
+                               : "must be one of " + join(names) + " for a " + type + " on " + model.preset());
+  }
+  if (const json* given = top.get("parameters")) {
+    if (!given->is_object()) issues.add(top.child("parameters"), given, "must be a JSON object");
+    else for (auto it = given->begin(); it != given->end(); ++it) params[it.key()] = it.value();
+  }
+  return params;
+}
+
 }  // namespace
 
 std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const ctl::NominalModel& model,
@@ -200,269 +519,18 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
   for (const auto& t : table) types.push_back(t.type);
   const std::string type = top.choice("type", types, std::nullopt);
   top.get("model");   // read by parse_experiment (the controller's model overrides)
-
-  // Parameters: the paper's named design (if any) overlaid with what the document gives.
-  json params = json::object();
   std::string from_paper;
-  if (const json* fp = top.get("from_paper")) {
-    std::vector<std::string> names;
-    const json designs = paper_designs(model.preset());
-    for (const auto& d : designs)
-      if (d["type"] == type) names.push_back(d["name"].get<std::string>());
-    bool found = false;
-    if (fp->is_string())
-      for (const auto& d : designs)
-        if (d["type"] == type && d["name"] == *fp) {
-          params = d["parameters"];
-          from_paper = fp->get<std::string>();
-          found = true;
-        }
-    if (!found)
-      issues.add(top.child("from_paper"), fp,
-                 names.empty() ? "preset " + model.preset() + " has no paper design of type " + type
-                               : "must be one of " + join(names) + " for a " + type + " on " + model.preset());
-  }
-  const std::string ppath = top.child("parameters");
-  if (const json* given = top.get("parameters")) {
-    if (!given->is_object()) issues.add(ppath, given, "must be a JSON object");
-    else for (auto it = given->begin(); it != given->end(); ++it) params[it.key()] = it.value();
-  }
+  const json params = law_parameters(top, type, model, &from_paper, issues);
   top.finish();
   if (type.empty()) issues.throw_if_any();
 
+  const std::string ppath = top.child("parameters");
   json out = json::object();
   ObjectReader r(params, ppath, issues);
-  std::unique_ptr<ctl::Controller> result;
   const ControllerType& spec = *find_controller_type(table, type);
-  // Every number and choice with its default and limits from the table.
-  auto num = [&](const std::string& key) {
-    const auto& p = param(spec, key);
-    const double v = r.number(key, number_default(p), range_of(p));
-    out[key] = v;
-    return v;
-  };
-  auto pick = [&](const std::string& key) {
-    const auto& p = param(spec, key);
-    const std::string v = r.choice(key, p.choices, p.default_value.is_string()
-                                                       ? std::optional<std::string>(p.default_value.get<std::string>())
-                                                       : std::nullopt);
-    out[key] = v;
-    return v;
-  };
   require_preset(spec, model, path, issues);
-  auto build = [&](auto&& make) {
-    if (!issues.empty()) return;
-    try {
-      result = make();
-    } catch (const ctl::ParameterError& e) {
-      issues.add(ppath, &params, e.what());
-    } catch (const ctl::DesignError& e) {
-      issues.add(ppath, &params, std::string("no design: ") + e.what());
-    }
-  };
-
-  if (type == "pd" || type == "pid") {
-    ctl::PidParams p;
-    p.sample_time_s = Ts;
-    p.Kp = num("Kp");
-    p.Td_s = num("Td_s");
-    if (type == "pid") p.Ti_s = num("Ti_s");
-    p.offset = num("offset");
-    const std::string unit = pick("error_unit");
-    p.error_scale = error_scale(unit);
-    const std::string don = pick("derivative_on");
-    p.derivative_on = don == "measurement" ? ctl::DerivativeOn::measurement : ctl::DerivativeOn::error;
-    p.derivative_filter_s = num("derivative_filter_s");
-    if (type == "pid") {
-      const std::string aw = pick("anti_windup");
-      p.anti_windup = aw == "none" ? ctl::AntiWindup::none
-                      : aw == "back-calculation" ? ctl::AntiWindup::back_calculation
-                                                 : ctl::AntiWindup::clamping;
-      p.tracking_time_s = num("tracking_time_s");
-    }
-    const Limits l = read_limits(r, spec, out, issues);
-    p.output_min = l.min;
-    p.output_max = l.max;
-    build([&] { return std::make_unique<ctl::PidController>(p, type); });
-  } else if (type == "feedback-linearization" || type == "fl-pi" || type == "fl-switched") {
-    ctl::FeedbackLinearizationParams p;
-    p.sample_time_s = Ts;
-    if (model.preset() == "ecp-730") {
-      p.mass_kg = model.get("mass_kg");
-      p.gravity_m_s2 = model.get("gravity_m_s2");
-      p.a_m = model.get("a_m");
-      p.b_V_N_m4 = model.get("b_V_N_m4");
-      p.c1_per_s = model.get("c1_per_s");
-    }
-    p.k1 = num("k1");
-    p.k2 = num("k2");
-    p.h1 = num("h1");
-    p.h2 = num("h2");
-    ctl::FlMode mode = ctl::FlMode::fl;
-    if (type != "feedback-linearization") {
-      mode = type == "fl-pi" ? ctl::FlMode::fl_pi : ctl::FlMode::fl_switched;
-      p.kp = num("kp");
-      p.ki = num("ki");
-    }
-    if (type == "fl-switched") {
-      p.lead_gain = num("lead_gain");
-      p.lead_zero_rad_s = num("lead_zero_rad_s");
-      p.lead_pole_rad_s = num("lead_pole_rad_s");
-      p.e_band_m = num("e_band_m");
-      p.de_band_m_per_s = num("de_band_m_per_s");
-    }
-    const Limits l = read_limits(r, spec, out, issues);
-    p.output_min = l.min;
-    p.output_max = l.max;
-    build([&] { return std::make_unique<ctl::FeedbackLinearizationController>(p, mode); });
-  } else if (type == "lqr-integral-observer") {
-    ctl::LqrIntegralObserverParams p;
-    p.sample_time_s = Ts;
-    const auto n = static_cast<Eigen::Index>(param(spec, "observer_poles").length.value_or(0)) + 1;
-    p.operating_gap_m = num("operating_gap_m");
-    read_gain(r, spec, model, p.operating_gap_m, true, p.K, p.Q, p.Q_full, p.R, out, issues);
-    if (const json* op = r.get("observer_poles")) {
-      auto poles = read_poles(*op, r.child("observer_poles"), issues);
-      if (poles && poles->size() != n - 1)
-        issues.add(r.child("observer_poles"), op, "must have " + std::to_string(n - 1) +
-                                                      " poles (one per unmeasured state of " + model.preset() + ")");
-      else if (poles) p.observer_poles = *poles;
-      out["observer_poles"] = *op;
-    } else {
-      issues.add(r.child("observer_poles"), nullptr, "is required: " + std::to_string(n - 1) + " poles, each a number or [re, im]");
-    }
-    const Limits l = read_limits(r, spec, out, issues);
-    p.output_min = l.min;
-    p.output_max = l.max;
-    build([&] { return std::make_unique<ctl::LqrIntegralObserverController>(model, p); });
-  } else if (type == "state-feedback") {
-    ctl::StateFeedbackParams p;
-    p.sample_time_s = Ts;
-    p.operating_gap_m = num("operating_gap_m");
-    read_gain(r, spec, model, p.operating_gap_m, false, p.K, p.Q, p.Q_full, p.R, out, issues);
-    p.velocity_filter_tau_s = num("velocity_filter_tau_s");
-    const std::string form = pick("reference_form");
-    p.reference_form = form == "error" ? ctl::ReferenceForm::error : ctl::ReferenceForm::equilibrium;
-    const Limits l = read_limits(r, spec, out, issues);
-    p.output_min = l.min;
-    p.output_max = l.max;
-    build([&] { return std::make_unique<ctl::StateFeedbackController>(model, p); });
-  } else if (type == "transfer-function" || type == "state-space") {
-    ctl::LinearControllerParams p;
-    p.sample_time_s = Ts;
-    p.offset = num("offset");
-    const std::string unit = pick("error_unit");
-    p.error_scale = error_scale(unit);
-    const std::string domain = pick("domain");
-    const std::string method = pick("discretization");
-    p.method = method == "zoh" ? ctl::Discretization::zoh : ctl::Discretization::tustin;
-    const double dt = domain == "discrete" ? Ts : 0.0;
-    if (type == "transfer-function") {
-      ctl::TransferFunction tf;
-      tf.dt = dt;
-      bool good = true;
-      for (const char* key : {"num", "den"}) {
-        const json* v = r.get(key);
-        if (!v) {
-          issues.add(r.child(key), nullptr, "is required: coefficients in descending powers");
-          good = false;
-          continue;
-        }
-        auto c = read_vector(*v, r.child(key), issues);
-        if (!c || c->size() == 0) {
-          if (c) issues.add(r.child(key), v, "must have at least one coefficient");
-          good = false;
-          continue;
-        }
-        (std::string(key) == "num" ? tf.num : tf.den) = *c;
-        out[key] = *v;
-      }
-      if (good) {
-        // Strip leading zeros before judging properness.
-        auto degree = [](const ctl::Vector& c) {
-          Eigen::Index k = 0;
-          while (k < c.size() && c(k) == 0.0) ++k;
-          return k == c.size() ? Eigen::Index(-1) : c.size() - 1 - k;
-        };
-        const auto dn = degree(tf.num), dd = degree(tf.den);
-        if (dd < 0) issues.add(r.child("den"), &params["den"], "must not be all zeros");
-        else if (dn > dd)
-          issues.add(r.child("num"), &params["num"],
-                     "improper transfer function: numerator degree " + std::to_string(dn) +
-                         " exceeds denominator degree " + std::to_string(dd) + " (a controller must be proper)");
-        else {
-          tf.den = tf.den.tail(dd + 1).eval();
-          if (dn >= 0) tf.num = tf.num.tail(dn + 1).eval();
-          else tf.num = ctl::Vector::Zero(1);
-        }
-      }
-      pick("input");
-      const Limits l = read_limits(r, spec, out, issues);
-      p.output_min = l.min;
-      p.output_max = l.max;
-      build([&] { return std::make_unique<ctl::LinearController>(tf, p); });
-    } else {
-      const std::string input = pick("input");
-      p.input = input == "error" ? ctl::LinearInput::error : ctl::LinearInput::reference_and_measurement;
-      const Eigen::Index m = input == "error" ? 1 : 2;
-      ctl::StateSpace sys;
-      sys.dt = dt;
-      std::optional<ctl::Matrix> mats[4];
-      const char* keys[4] = {"A", "B", "C", "D"};
-      for (int k = 0; k < 4; ++k) {
-        const json* v = r.get(keys[k]);
-        if (!v) {
-          if (k == 3) continue;   // D defaults to zero
-          issues.add(r.child(keys[k]), nullptr, "is required: a matrix (array of rows)");
-          continue;
-        }
-        mats[k] = read_matrix(*v, r.child(keys[k]), issues);
-        out[keys[k]] = *v;
-      }
-      if (mats[0] && mats[1] && mats[2]) {
-        const auto n = mats[0]->rows();
-        if (mats[0]->cols() != n)
-          issues.add(r.child("A"), &params["A"], "must be square, got " + std::to_string(n) + "x" + std::to_string(mats[0]->cols()));
-        if (mats[1]->rows() != n || mats[1]->cols() != m)
-          issues.add(r.child("B"), &params["B"], "must be " + std::to_string(n) + "x" + std::to_string(m) + " (A is " +
-                                                     std::to_string(n) + "x" + std::to_string(n) + ", input " + input + "), got " +
-                                                     std::to_string(mats[1]->rows()) + "x" + std::to_string(mats[1]->cols()));
-        if (mats[2]->rows() != 1 || mats[2]->cols() != n)
-          issues.add(r.child("C"), &params["C"], "must be 1x" + std::to_string(n) + ", got " +
-                                                     std::to_string(mats[2]->rows()) + "x" + std::to_string(mats[2]->cols()));
-        if (!mats[3]) {
-          mats[3] = ctl::Matrix::Zero(1, m);
-          out["D"] = to_json(*mats[3]);
-        } else if (mats[3]->rows() != 1 || mats[3]->cols() != m)
-          issues.add(r.child("D"), &params["D"], "must be 1x" + std::to_string(m) + ", got " +
-                                                     std::to_string(mats[3]->rows()) + "x" + std::to_string(mats[3]->cols()));
-        sys.A = *mats[0];
-        sys.B = *mats[1];
-        sys.C = *mats[2];
-        sys.D = *mats[3];
-      }
-      const Limits l = read_limits(r, spec, out, issues);
-      p.output_min = l.min;
-      p.output_max = l.max;
-      build([&] { return std::make_unique<ctl::LinearController>(sys, p); });
-    }
-  } else if (type == "open-loop") {
-    const json* prof = r.get("profile");
-    std::unique_ptr<ctl::Reference> profile;
-    if (!prof) {
-      issues.add(r.child("profile"), nullptr, "is required: a command profile, any reference type with unitless fields (e.g. {\"type\": \"constant\", \"value\": 0.3})");
-    } else {
-      try {
-        json pe;
-        profile = parse_reference(*prof, 0.0, &pe, r.child("profile"), "");
-        out["profile"] = pe;
-      } catch (const ConfigError& e) {
-        for (const auto& i : e.issues()) issues.list().push_back(i);
-      }
-    }
-    const Limits l = read_limits(r, spec, out, issues);
-    build([&] { return std::make_unique<ctl::OpenLoopController>(std::move(profile), Ts, l.min, l.max); });
-  }
+  LawReader L{r, out, spec, model, Ts, params, ppath, issues, nullptr};
+  if (const LawBuilder b = builder_of(type)) b(L, type);
   r.finish();
   issues.throw_if_any();
   if (expanded) {
@@ -471,7 +539,7 @@ std::unique_ptr<ctl::Controller> parse_controller(const json& controller, const 
     if (controller.contains("model")) e["model"] = controller["model"];
     *expanded = e;
   }
-  return result;
+  return std::move(L.result);
 }
 
 }  // namespace maglev::config

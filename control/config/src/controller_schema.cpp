@@ -3,7 +3,7 @@
 // by the server for the page's forms.
 #include "maglev/config/controller_schema.h"
 
-#include "json_reader.h"
+#include "maglev/config/issues.h"
 
 #include "maglev/config/experiment.h"
 #include "maglev/control/lqr_integral_observer.h"

@@ -1,5 +1,5 @@
 // The whole experiment document: top level, plant, controller model, and the metrics as JSON.
-#include "json_reader.h"
+#include "maglev/config/issues.h"
 
 #include "maglev/config/experiment.h"
 #include "maglev/config/json_text.h"
@@ -8,19 +8,9 @@
 
 namespace maglev::config {
 
-using namespace detail;
 namespace ctl = maglev::control;
 
 namespace {
-std::string summary(const std::vector<ConfigIssue>& issues) {
-  std::string s = "experiment document refused (" + std::to_string(issues.size()) +
-                  (issues.size() == 1 ? " problem): " : " problems): ");
-  for (size_t k = 0; k < issues.size(); ++k) {
-    const auto& i = issues[k];
-    s += (k ? "; " : "") + i.path + (i.value.empty() ? "" : " = " + i.value) + ": " + i.message;
-  }
-  return s;
-}
 
 // Applies {name: number} overrides to a model, reporting bad names and values under `path`.
 void apply_overrides(const json& overrides, const std::string& path, ctl::NominalModel& model,
@@ -58,112 +48,98 @@ void apply_overrides(const json& overrides, const std::string& path, ctl::Nomina
     if (kept) (*kept)[it.key()] = v;
   }
 }
-}  // namespace
-
-// The issues are bounded (count and lengths, bounded_issues) before anything is made of them:
-// a refusal never echoes more than a short prefix of what it refused.
-ConfigError::ConfigError(std::vector<ConfigIssue> issues)
-    : std::runtime_error(""), issues_(bounded_issues(std::move(issues))) {
-  static_cast<std::runtime_error&>(*this) = std::runtime_error(summary(issues_));
+// plant.variations: each parameter drawn within its relative spread from the plant's seed.
+void apply_variations(const json& var, Experiment& ex, json& pout, Issues& issues) {
+  if (!var.is_object()) {
+    issues.add("plant.variations", &var, "must be a JSON object of parameter names to relative spreads in [0, 0.5]");
+    return;
+  }
+  // A stream of its own, so that variations do not change the noise sequence.
+  std::mt19937_64 rng(ex.plant.seed ^ 0x9E3779B97F4A7C15ULL);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  for (auto it = var.begin(); it != var.end(); ++it) {
+    const std::string vp = "plant.variations." + it.key();
+    bool known = false;
+    for (const auto& sp : ex.plant.model->parameter_specs()) known |= sp.name == it.key();
+    if (!known) {
+      issues.add(vp, &it.value(), "unknown parameter of preset " + ex.plant.preset);
+      continue;
+    }
+    const double spread = ObjectReader::check_number(it.value(), vp, between(0.0, 0.5), issues);
+    if (std::isnan(spread)) continue;
+    const double value = ex.plant.model->get(it.key()) * (1.0 + spread * unit(rng));
+    try {
+      ex.plant.model->set(it.key(), value);
+      ex.plant.varied[it.key()] = value;
+      ex.plant.variations[it.key()] = spread;
+    } catch (const ctl::ParameterError& e) {
+      issues.add(vp, &it.value(), std::string("the varied value leaves the parameter's range: ") + e.what());
+    }
+  }
+  pout["variations"] = ex.plant.variations;
 }
 
-json ConfigError::to_json() const { return {{"error", what()}, {"issues", issues_json(issues_)}}; }
-
-Experiment parse_experiment(const json& document, const ParseOptions& options) {
-  Issues issues;
-  ObjectReader top(document, "", issues);
-  if (!top.ok()) issues.throw_if_any();
-  Experiment ex;
-  json out = json::object();
-
-  // ---- plant
-  const json* plant = top.get("plant");
-  std::unique_ptr<ctl::NominalModel> nominal;
-  if (!plant) {
-    issues.add("plant", nullptr, "is required: {\"preset\": ...}");
-  } else {
-    ObjectReader p(*plant, "plant", issues);
-    std::vector<std::string> presets(ctl::preset_names().begin(), ctl::preset_names().end());
-    ex.plant.preset = p.choice("preset", presets, std::nullopt);
-    json pout = {{"preset", ex.plant.preset}};
-    if (!ex.plant.preset.empty()) {
-      nominal = ctl::make_nominal_model(ex.plant.preset);
-      ex.plant.model = nominal->clone();
-      const auto extra_it = options.extra_plant_parameters.find(ex.plant.preset);
-      const std::vector<ExtraParameter>* extra =
-          extra_it == options.extra_plant_parameters.end() ? nullptr : &extra_it->second;
-      json kept = json::object();
-      if (const json* params = p.get("parameters"))
-        apply_overrides(*params, "plant.parameters", *ex.plant.model, extra, &kept, issues);
-      ex.plant.parameters = kept;
-      pout["parameters"] = kept;
-      const auto seed = p.integer("seed", 0, 0, (1LL << 53));
-      ex.plant.seed = seed ? static_cast<std::uint64_t>(*seed) : 0;
-      pout["seed"] = ex.plant.seed;
-      if (const json* var = p.get("variations")) {
-        if (!var->is_object()) {
-          issues.add("plant.variations", var, "must be a JSON object of parameter names to relative spreads in [0, 0.5]");
-        } else {
-          // A stream of its own, so that variations do not change the noise sequence.
-          std::mt19937_64 rng(ex.plant.seed ^ 0x9E3779B97F4A7C15ULL);
-          std::uniform_real_distribution<double> unit(-1.0, 1.0);
-          for (auto it = var->begin(); it != var->end(); ++it) {
-            const std::string vp = "plant.variations." + it.key();
-            bool known = false;
-            for (const auto& sp : ex.plant.model->parameter_specs()) known |= sp.name == it.key();
-            if (!known) {
-              issues.add(vp, &it.value(), "unknown parameter of preset " + ex.plant.preset);
-              continue;
-            }
-            const double spread = ObjectReader::check_number(it.value(), vp, between(0.0, 0.5), issues);
-            if (std::isnan(spread)) continue;
-            const double value = ex.plant.model->get(it.key()) * (1.0 + spread * unit(rng));
-            try {
-              ex.plant.model->set(it.key(), value);
-              ex.plant.varied[it.key()] = value;
-              ex.plant.variations[it.key()] = spread;
-            } catch (const ctl::ParameterError& e) {
-              issues.add(vp, &it.value(), std::string("the varied value leaves the parameter's range: ") + e.what());
-            }
-          }
-          pout["variations"] = ex.plant.variations;
-        }
+// Initial state: at rest on the resting stop with no current unless given; a gap given off the
+// stop gets the equilibrium current there unless the current is given too.
+void read_initial_state(ObjectReader& p, Experiment& ex, json& pout, Issues& issues) {
+  const ctl::NominalModel& m = *ex.plant.model;
+  const bool rests_high = m.preset() == "ecp-730";   // the magnet rests on the coil (y = 0)
+  const double rest_gap = rests_high ? m.gap_min_m() : m.gap_max_m();
+  ex.plant.initial_state = ctl::Vector::Zero(m.states());
+  ex.plant.initial_state(m.gap_index()) = rest_gap;
+  if (const json* init = p.get("initial_state")) {
+    ObjectReader ir(*init, "plant.initial_state", issues);
+    const double gap = ir.number("gap_m", rest_gap, between(m.gap_min_m(), m.gap_max_m()));
+    if (!std::isnan(gap)) ex.plant.initial_state(m.gap_index()) = gap;
+    ex.plant.initial_state(m.velocity_index()) = ir.number("velocity_m_per_s", 0.0);
+    if (m.current_index() >= 0) {
+      double i0 = 0.0;
+      if (!std::isnan(gap) && gap != rest_gap) {
+        ctl::Vector x(m.states());
+        double u = 0.0;
+        if (m.equilibrium_at(gap, x.data(), u)) i0 = x(m.current_index());
       }
-
-      // Initial state: at rest on the resting stop with no current unless given; a gap given
-      // off the stop gets the equilibrium current there unless the current is given too.
-      const ctl::NominalModel& m = *ex.plant.model;
-      const bool rests_high = m.preset() == "ecp-730";   // the magnet rests on the coil (y = 0)
-      const double rest_gap = rests_high ? m.gap_min_m() : m.gap_max_m();
-      ex.plant.initial_state = ctl::Vector::Zero(m.states());
-      ex.plant.initial_state(m.gap_index()) = rest_gap;
-      json iout = json::object();
-      const json* init = p.get("initial_state");
-      if (init) {
-        ObjectReader ir(*init, "plant.initial_state", issues);
-        const double gap = ir.number("gap_m", rest_gap, between(m.gap_min_m(), m.gap_max_m()));
-        if (!std::isnan(gap)) ex.plant.initial_state(m.gap_index()) = gap;
-        ex.plant.initial_state(m.velocity_index()) = ir.number("velocity_m_per_s", 0.0);
-        if (m.current_index() >= 0) {
-          double i0 = 0.0;
-          if (!std::isnan(gap) && gap != rest_gap) {
-            ctl::Vector x(m.states());
-            double u = 0.0;
-            if (m.equilibrium_at(gap, x.data(), u)) i0 = x(m.current_index());
-          }
-          ex.plant.initial_state(m.current_index()) = ir.number("coil_current_A", i0, non_negative());
-        }
-        ir.finish();
-      }
-      for (int k = 0; k < m.states(); ++k)
-        iout[m.state_names()[static_cast<size_t>(k)]] = ex.plant.initial_state(k);
-      pout["initial_state"] = iout;
+      ex.plant.initial_state(m.current_index()) = ir.number("coil_current_A", i0, non_negative());
     }
-    p.finish();
-    out["plant"] = pout;
+    ir.finish();
   }
+  json iout = json::object();
+  for (int k = 0; k < m.states(); ++k) iout[m.state_names()[static_cast<size_t>(k)]] = ex.plant.initial_state(k);
+  pout["initial_state"] = iout;
+}
 
-  // ---- timing
+// The plant part: the preset, its parameters (and the simulation's extra ones), the seed, the
+// variations and the initial state. Returns the preset's nominal model (null without a preset).
+std::unique_ptr<ctl::NominalModel> read_plant(const json& plant, const ParseOptions& options, Experiment& ex, json& out,
+                                              Issues& issues) {
+  ObjectReader p(plant, "plant", issues);
+  std::vector<std::string> presets(ctl::preset_names().begin(), ctl::preset_names().end());
+  ex.plant.preset = p.choice("preset", presets, std::nullopt);
+  json pout = {{"preset", ex.plant.preset}};
+  std::unique_ptr<ctl::NominalModel> nominal;
+  if (!ex.plant.preset.empty()) {
+    nominal = ctl::make_nominal_model(ex.plant.preset);
+    ex.plant.model = nominal->clone();
+    const auto extra_it = options.extra_plant_parameters.find(ex.plant.preset);
+    const std::vector<ExtraParameter>* extra = extra_it == options.extra_plant_parameters.end() ? nullptr : &extra_it->second;
+    json kept = json::object();
+    if (const json* params = p.get("parameters")) apply_overrides(*params, "plant.parameters", *ex.plant.model, extra, &kept, issues);
+    ex.plant.parameters = kept;
+    pout["parameters"] = kept;
+    const auto seed = p.integer("seed", 0, 0, (1LL << 53));
+    ex.plant.seed = seed ? static_cast<std::uint64_t>(*seed) : 0;
+    pout["seed"] = ex.plant.seed;
+    if (const json* var = p.get("variations")) apply_variations(*var, ex, pout, issues);
+    read_initial_state(p, ex, pout, issues);
+  }
+  p.finish();
+  out["plant"] = pout;
+  return nominal;
+}
+
+// sample_time_s, duration_s, the metrics window, name and description.
+void read_timing(ObjectReader& top, const json& document, const ParseOptions& options, const ctl::NominalModel* nominal,
+                 Experiment& ex, json& out, Issues& issues) {
   const double default_Ts = nominal ? nominal->default_sample_time_s() : 1e-3;
   ex.sample_time_s = top.number("sample_time_s", default_Ts, between(kMinSampleTime_s, kMaxSampleTime_s));
   ex.duration_s = top.number("duration_s", std::nullopt, {0.0, options.max_duration_s, true, false});
@@ -188,22 +164,12 @@ Experiment parse_experiment(const json& document, const ParseOptions& options) {
       if (!v->is_string()) issues.add(key, v, "must be a string");
       else out[key] = *v;
     }
+}
 
-  // ---- controller (on the controller's model: the preset's nominal one, or controller.model)
-  const json* controller = top.get("controller");
-  if (!controller) issues.add("controller", nullptr, "is required: {\"type\": ..., \"parameters\": {...}}");
-  if (nominal && controller && controller->is_object()) {
-    ex.controller_model = nominal->clone();
-    if (controller->contains("model"))
-      apply_overrides((*controller)["model"], "controller.model", *ex.controller_model, nullptr, nullptr, issues);
-  }
-
-  // ---- reference
-  const json* reference = top.get("reference");
-  if (!reference) issues.add("reference", nullptr, "is required: {\"type\": ..., ...}");
-  top.finish();
-
-  // Parts are parsed even when others failed so that one answer lists every problem.
+// The controller (on the controller's model) and the reference, parsed even when other parts
+// failed, so that one answer lists every problem.
+void read_controller_and_reference(const json* controller, const json* reference, const ctl::NominalModel* nominal,
+                                   Experiment& ex, json& out, Issues& issues) {
   if (controller && ex.controller_model && !std::isnan(ex.sample_time_s)) {
     try {
       json e;
@@ -215,19 +181,45 @@ Experiment parse_experiment(const json& document, const ParseOptions& options) {
   } else if (controller && !controller->is_object()) {
     issues.add("controller", controller, "must be a JSON object");
   }
-  if (reference) {
-    try {
-      json e;
-      ex.reference = parse_reference(*reference, nominal ? nominal->operating_gap_m() : 0.0, &e, "reference", "_m");
-      out["reference"] = e;
-      if (nominal && !std::isnan(ex.sample_time_s) && !std::isnan(ex.duration_s))
-        if (auto why = reference_outside_travel(*ex.reference, 0.0, ex.duration_s, ex.sample_time_s,
-                                                nominal->gap_min_m(), nominal->gap_max_m()))
-          issues.add("reference", reference, *why);
-    } catch (const ConfigError& e) {
-      for (const auto& i : e.issues()) issues.list().push_back(i);
-    }
+  if (!reference) return;
+  try {
+    json e;
+    ex.reference = parse_reference(*reference, nominal ? nominal->operating_gap_m() : 0.0, &e, "reference", "_m");
+    out["reference"] = e;
+    if (nominal && !std::isnan(ex.sample_time_s) && !std::isnan(ex.duration_s))
+      if (auto why = reference_outside_travel(*ex.reference, 0.0, ex.duration_s, ex.sample_time_s, nominal->gap_min_m(),
+                                              nominal->gap_max_m()))
+        issues.add("reference", reference, *why);
+  } catch (const ConfigError& e) {
+    for (const auto& i : e.issues()) issues.list().push_back(i);
   }
+}
+
+}  // namespace
+
+Experiment parse_experiment(const json& document, const ParseOptions& options) {
+  Issues issues;
+  ObjectReader top(document, "", issues);
+  if (!top.ok()) issues.throw_if_any();
+  Experiment ex;
+  json out = json::object();
+  const json* plant = top.get("plant");
+  std::unique_ptr<ctl::NominalModel> nominal;
+  if (!plant) issues.add("plant", nullptr, "is required: {\"preset\": ...}");
+  else nominal = read_plant(*plant, options, ex, out, issues);
+  read_timing(top, document, options, nominal.get(), ex, out, issues);
+  // The controller is designed on its own model: the preset's nominal one, or controller.model.
+  const json* controller = top.get("controller");
+  if (!controller) issues.add("controller", nullptr, "is required: {\"type\": ..., \"parameters\": {...}}");
+  if (nominal && controller && controller->is_object()) {
+    ex.controller_model = nominal->clone();
+    if (controller->contains("model"))
+      apply_overrides((*controller)["model"], "controller.model", *ex.controller_model, nullptr, nullptr, issues);
+  }
+  const json* reference = top.get("reference");
+  if (!reference) issues.add("reference", nullptr, "is required: {\"type\": ..., ...}");
+  top.finish();
+  read_controller_and_reference(controller, reference, nominal.get(), ex, out, issues);
   issues.throw_if_any();
   ex.document = out;
   return ex;

@@ -1,11 +1,10 @@
 // The reference part of an experiment document → control::Reference.
-#include "json_reader.h"
+#include "maglev/config/issues.h"
 
 #include "maglev/config/experiment.h"
 
 namespace maglev::config {
 
-using namespace detail;
 using control::Reference;
 
 std::unique_ptr<Reference> parse_reference(const json& reference, double default_offset,

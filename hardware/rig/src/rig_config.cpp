@@ -161,25 +161,7 @@ RigConfig parse_rig(const json& j, const std::string& path, std::vector<ConfigIs
   return c;
 }
 
-std::string summary(const std::vector<ConfigIssue>& issues) {
-  std::string s = "rig config refused (" + std::to_string(issues.size()) +
-                  (issues.size() == 1 ? " problem): " : " problems): ");
-  for (size_t k = 0; k < issues.size(); ++k) {
-    const auto& i = issues[k];
-    s += (k ? "; " : "") + (i.path.empty() ? std::string("(document)") : i.path) +
-         (i.value.empty() ? "" : " = " + i.value) + ": " + i.message;
-  }
-  return s;
-}
-
 }  // namespace
-
-RigConfigError::RigConfigError(std::vector<ConfigIssue> issues)
-    : std::runtime_error(""), issues_(config::bounded_issues(std::move(issues))) {
-  static_cast<std::runtime_error&>(*this) = std::runtime_error(summary(issues_));
-}
-
-json RigConfigError::to_json() const { return {{"error", what()}, {"issues", config::issues_json(issues_)}}; }
 
 std::span<const unsigned> baud_rates() { return kBaudRates; }
 

@@ -23,18 +23,16 @@ using nlohmann::json;
 
 // A refused assignment spec or submission. what() is one line listing every problem;
 // issues() are the problems with their JSON paths (config::ConfigIssue, as for documents).
-class GradingError : public std::runtime_error {
+class GradingError : public config::IssueError {
  public:
   enum class Kind { assignment, submission };
-  GradingError(Kind kind, std::vector<config::ConfigIssue> issues);
+  GradingError(Kind kind, std::vector<config::ConfigIssue> issues)
+      : config::IssueError(kind == Kind::assignment ? "assignment spec refused" : "submission refused", std::move(issues)),
+        kind_(kind) {}
   Kind kind() const { return kind_; }
-  const std::vector<config::ConfigIssue>& issues() const { return issues_; }
-  // {"error": "...", "issues": [{"path", "value", "message"}, ...]}
-  json to_json() const;
 
  private:
   Kind kind_;
-  std::vector<config::ConfigIssue> issues_;
 };
 
 // How a measured value is compared with a criterion's bound (the bound itself passes).

@@ -7,6 +7,7 @@
 #include "maglev/control/metrics.h"
 #include "maglev/control/nominal_model.h"
 #include "maglev/control/reference.h"
+#include "maglev/config/issues.h"
 #include "maglev/config/json_text.h"
 
 #include <nlohmann/json.hpp>
@@ -21,23 +22,6 @@
 namespace maglev::config {
 
 using nlohmann::json;
-
-struct ConfigIssue {
-  std::string path;      // e.g. "controller.parameters.Q[2]"
-  std::string value;     // the offending value as JSON text ("" when the field is missing)
-  std::string message;   // what is accepted
-};
-
-class ConfigError : public std::runtime_error {
- public:
-  explicit ConfigError(std::vector<ConfigIssue> issues);
-  const std::vector<ConfigIssue>& issues() const { return issues_; }
-  // {"error": "...", "issues": [{"path", "value", "message"}, ...]}
-  json to_json() const;
-
- private:
-  std::vector<ConfigIssue> issues_;
-};
 
 // The parsed plant part (the true plant; sim/ builds the simulated rig from it).
 struct PlantConfig {

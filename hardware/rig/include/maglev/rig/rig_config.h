@@ -10,7 +10,7 @@
 // type and JSON form of experiment documents' config::ConfigError). docs/rig.md lists the fields.
 #pragma once
 
-#include "maglev/config/experiment.h"
+#include "maglev/config/issues.h"
 
 #include <nlohmann/json.hpp>
 
@@ -40,15 +40,10 @@ struct RigConfig {
 };
 
 // "rig config refused (2 problems): rigs[0].baud = 1234: must be one of ...; ...".
-class RigConfigError : public std::runtime_error {
+class RigConfigError : public config::IssueError {
  public:
-  explicit RigConfigError(std::vector<config::ConfigIssue> issues);
-  const std::vector<config::ConfigIssue>& issues() const { return issues_; }
-  // {"error": "...", "issues": [{"path", "value", "message"}, ...]}
-  nlohmann::json to_json() const;
-
- private:
-  std::vector<config::ConfigIssue> issues_;
+  explicit RigConfigError(std::vector<config::ConfigIssue> issues)
+      : config::IssueError("rig config refused", std::move(issues)) {}
 };
 
 // The accepted baud rates.
