@@ -6,6 +6,5 @@ find_package(Threads REQUIRED)
 file(GLOB MAGLEV_GRADING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(maglev_grading STATIC ${MAGLEV_GRADING_SOURCES})
 target_include_directories(maglev_grading PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_compile_definitions(maglev_grading PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}")
 target_link_libraries(maglev_grading PUBLIC maglev_sim maglev_control_config nlohmann_json::nlohmann_json
                       Threads::Threads PRIVATE maglev_warnings)

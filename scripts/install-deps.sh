@@ -20,6 +20,7 @@ BUILD_PACKAGES=(
   libsqlite3-dev                     # runs, users and tokens (SQLite C API)
   libsodium-dev                      # argon2id password hashes, random tokens
   ccache                             # ./lab: compiled objects shared between trees and clones
+  python3                            # scripts/: the function length check, fuzz seeds
 )
 
 # What the release binary links dynamically besides libc (Boost.Beast/Asio are header-only):

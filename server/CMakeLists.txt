@@ -6,18 +6,16 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 find_package(Threads REQUIRED)
 
-file(GLOB MAGLEV_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/*.cpp)
+file(GLOB MAGLEV_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/lib/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/lib/routes/*.cpp)
 add_library(maglev_server STATIC ${MAGLEV_SERVER_SOURCES})
 target_include_directories(maglev_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
-target_compile_definitions(maglev_server PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}")
 target_link_libraries(maglev_server PUBLIC maglev_sim maglev_rig maglev_control_config maglev_grading nlohmann_json::nlohmann_json
                       Boost::system Threads::Threads SQLite::SQLite3 PkgConfig::SODIUM
                       PRIVATE maglev_warnings)
 
 file(GLOB MAGLEV_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_executable(maglev-lab ${MAGLEV_CLI_SOURCES})
-target_compile_definitions(maglev-lab PRIVATE MAGLEV_VERSION="${MAGLEV_VERSION}")
 # `maglev-lab replicate` finds examples/ in the source tree; only its own file gets the path, so
 # that the other objects stay the same in every clone (ccache, see tests/support/test_paths.h).
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/replicate_command.cpp PROPERTIES

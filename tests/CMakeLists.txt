@@ -65,3 +65,14 @@ if(NODE_EXECUTABLE AND NOT MAGLEV_SANITIZE)
   set_tests_properties(web_rig_tests PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE ENVIRONMENT
     "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_RIG_EMULATOR_BIN=$<TARGET_FILE:maglev-rig-emulator>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
 endif()
+
+# Functions a reader can hold in mind (docs/architecture.md): none over 150 lines in the
+# libraries; and the checker finds the fixture's long function (so that the first test can fail).
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_test(NAME function_lengths COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py --limit 150
+         control sim hardware grading server WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+add_test(NAME function_lengths_finds_a_long_function COMMAND ${Python3_EXECUTABLE}
+         ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py --limit 150 tests/support/long_function
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(function_lengths_finds_a_long_function PROPERTIES
+                     PASS_REGULAR_EXPRESSION "too_long.cpp:5: too_long is 160 lines")

@@ -1,15 +1,12 @@
 // Grading one submission on every plant of an assignment (docs/grading.md).
 #include "maglev/grading/grader.h"
+#include "maglev/control/version.h"
 
 #include "maglev/sim/batch.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-
-#ifndef MAGLEV_VERSION
-#define MAGLEV_VERSION "0.0.0"
-#endif
 
 namespace maglev::grading {
 
@@ -86,7 +83,7 @@ json criteria_json(const std::vector<CriterionResult>& criteria) {
 
 }  // namespace
 
-std::string software_version() { return MAGLEV_VERSION; }
+std::string software_version() { return maglev::software_version(); }
 
 json submitted_controller(const Assignment& assignment, const json& submission) {
   if (!submission.is_object()) {

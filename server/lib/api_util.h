@@ -1,8 +1,10 @@
-// Helpers the API's source files share (api.cpp, course_api.cpp, rig_api.cpp): errors, JSON
+// Helpers the API's source files share (api.cpp and the route files in routes/): errors, JSON
 // bodies, and the per-request Call. Internal to the server library.
 #pragma once
 
 #include "maglev/server/api.h"
+#include "maglev/server/wall_clock.h"
+#include "maglev/control/version.h"
 
 #include "maglev/config/json_text.h"
 
@@ -15,10 +17,6 @@
 #include <string_view>
 #include <vector>
 
-#ifndef MAGLEV_VERSION
-#define MAGLEV_VERSION "0.0.0"
-#endif
-
 namespace maglev::server {
 
 using nlohmann::json;
@@ -27,11 +25,6 @@ namespace fs = std::filesystem;
 namespace api_detail {
 
 inline constexpr const char* kCookie = "maglev_session";
-
-inline std::int64_t unix_ms() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 // An error a request caused: status, message, and optional issues ({path, value, message});
 // retry_after_s > 0 adds a Retry-After header (429, 503).
@@ -49,7 +42,7 @@ inline std::string echoed(std::string_view value, std::size_t max_bytes = 40) {
 
 inline Response make_response(const Request& req, http::status status, std::string body, const char* type) {
   Response res{status, req.version()};
-  res.set(http::field::server, "maglev-lab/" MAGLEV_VERSION);
+  res.set(http::field::server, std::string("maglev-lab/") + software_version());
   res.set(http::field::content_type, type);
   res.set(http::field::cache_control, "no-store");
   res.set("X-Content-Type-Options", "nosniff");
@@ -236,7 +229,7 @@ inline bool can_read_all(const User& u) { return u.role == Role::instructor || u
 
 using namespace api_detail;
 
-struct App::Call {
+struct Call {
   const Request& req;
   const RequestContext& ctx;
   ClientInfo client;                            // who asks (behind trusted proxies)
@@ -260,5 +253,15 @@ struct App::Call {
     return u;
   }
 };
+
+// The answers most handlers give: a JSON body with a status.
+inline Response reply(const Call& call, const json& body, http::status status = http::status::ok) {
+  return json_response(call.req, status, body);
+}
+
+// A request that takes no parameters in its body: none, or an empty JSON object.
+inline void no_body(const Call& call) {
+  if (!call.req.body().empty()) object_with(parse_body(call.req), {}, "body");
+}
 
 }  // namespace maglev::server

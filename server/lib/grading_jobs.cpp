@@ -1,5 +1,6 @@
 // The grading job runner (grading_jobs.h).
 #include "maglev/server/grading_jobs.h"
+#include "maglev/server/wall_clock.h"
 
 #include "maglev/grading/batch.h"
 #include "maglev/server/course_store.h"
@@ -14,11 +15,6 @@ namespace maglev::server {
 using nlohmann::json;
 
 namespace {
-
-std::int64_t now_ms() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 // Thrown from the progress callback to stop a batch when the runner stops.
 struct Abandoned {};
@@ -112,7 +108,7 @@ void GradingJobs::run_job(const JobRecord& job) {
   auto fail = [&](const std::string& why) {
     if (log_) log_("grading job " + std::to_string(job.id) + " failed: " + why);
     try {
-      courses.finish_job(job.id, "failed", why, 0, 0, now_ms());
+      courses.finish_job(job.id, "failed", why, 0, 0, unix_ms());
     } catch (const std::exception& e) {
       if (log_) log_(std::string("grading jobs: ") + e.what());
     }
@@ -136,7 +132,7 @@ void GradingJobs::run_job(const JobRecord& job) {
     }
     const auto plants = static_cast<std::int64_t>(assignment.plant_count());
     const auto planned = static_cast<std::int64_t>(inputs.size()) * plants;
-    courses.start_job(job.id, planned, now_ms());
+    courses.start_job(job.id, planned, unix_ms());
     {
       std::lock_guard lock(mutex_);
       current_ = {0, planned};
@@ -164,7 +160,7 @@ void GradingJobs::run_job(const JobRecord& job) {
       return;   // stays running in the store: the next start() queues it again
     }
     std::int64_t runs = 0;
-    const auto graded_at = now_ms();
+    const auto graded_at = unix_ms();
     for (std::size_t i = 0; i < results.size(); ++i) {
       if (results[i].grade) {
         const grading::Grade& g = *results[i].grade;
@@ -184,7 +180,7 @@ void GradingJobs::run_job(const JobRecord& job) {
         courses.refuse_submission(ids[i], results[i].error);
       }
     }
-    courses.finish_job(job.id, "done", "", runs, runs, now_ms());
+    courses.finish_job(job.id, "done", "", runs, runs, unix_ms());
   } catch (const std::exception& e) {
     fail(e.what());
   }

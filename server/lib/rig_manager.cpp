@@ -96,7 +96,7 @@ void RigManager::shutdown() {
     if (s) {
       try {
         sessions_.stop(*s, "server shut down");
-      } catch (const SessionError&) {
+      } catch (const DomainError&) {
         // already ended
       }
     }
@@ -109,7 +109,7 @@ void RigManager::shutdown() {
 RigManager::Rig& RigManager::find(const std::string& id) {
   for (auto& r : rigs_)
     if (r->config.id == id) return *r;
-  throw SessionError(404, "no physical rig '" + config::excerpt(id) + "' on this server (GET /api/rigs lists them)");
+  throw DomainError(ErrorKind::not_found, "no physical rig '" + config::excerpt(id) + "' on this server (GET /api/rigs lists them)");
 }
 
 void RigManager::sleep_for(std::chrono::milliseconds d) {
@@ -176,7 +176,7 @@ json RigManager::describe(const User& viewer, const std::string& rig_id) {
 json RigManager::join(const User& user, const std::string& rig_id) {
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
-  if (!r.in_service) throw SessionError(409, "rig " + rig_id + " is out of service; its queue is closed");
+  if (!r.in_service) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is out of service; its queue is closed");
   r.queue.join(user.id, user.username, clock_type::now());
   return describe_locked(r, user);
 }
@@ -188,7 +188,7 @@ void RigManager::release(Rig& r, const RigQueue::Release& why) {
     // makes the rig safe.
     try {
       sessions_.stop(*s, "rig slot ended: " + why.reason);
-    } catch (const SessionError&) {
+    } catch (const DomainError&) {
       // it had ended already
     }
   }
@@ -197,23 +197,23 @@ void RigManager::release(Rig& r, const RigQueue::Release& why) {
 json RigManager::leave(const User& user, const std::string& rig_id) {
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
-  if (r.queue.position(user.id) < 0) throw SessionError(409, "you are not in the queue of rig " + rig_id);
+  if (r.queue.position(user.id) < 0) throw DomainError(ErrorKind::conflict, "you are not in the queue of rig " + rig_id);
   if (auto rel = r.queue.leave(user.id, clock_type::now())) release(r, *rel);
   return describe_locked(r, user);
 }
 
 json RigManager::end_slot(const User& instructor, const std::string& rig_id) {
-  if (instructor.role == Role::student) throw SessionError(403, "this needs the instructor role");
+  if (instructor.role == Role::student) throw DomainError(ErrorKind::forbidden, "this needs the instructor role");
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
   auto rel = r.queue.end_slot(clock_type::now(), "ended by " + instructor.username);
-  if (!rel) throw SessionError(409, "nobody holds rig " + rig_id + " now");
+  if (!rel) throw DomainError(ErrorKind::conflict, "nobody holds rig " + rig_id + " now");
   release(r, *rel);
   return describe_locked(r, instructor);
 }
 
 json RigManager::set_in_service(const User& instructor, const std::string& rig_id, bool in_service) {
-  if (instructor.role == Role::student) throw SessionError(403, "this needs the instructor role");
+  if (instructor.role == Role::student) throw DomainError(ErrorKind::forbidden, "this needs the instructor role");
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
   if (!in_service && r.in_service) {
@@ -243,13 +243,13 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
                                                        bool start) {
   Rig& r = find(rig_id);
   std::unique_lock lock(r.mutex);
-  if (!r.in_service) throw SessionError(409, "rig " + rig_id + " is out of service");
+  if (!r.in_service) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is out of service");
   const auto holder = r.queue.holder();
   if (!holder || holder->user_id != user.id)
-    throw SessionError(409, "rig " + rig_id + ": you do not hold its slot (POST /api/rigs/" + rig_id +
+    throw DomainError(ErrorKind::conflict, "rig " + rig_id + ": you do not hold its slot (POST /api/rigs/" + rig_id +
                                 "/queue asks for it; position " + std::to_string(r.queue.position(user.id)) + ")");
-  if (!r.online()) throw SessionError(409, "rig " + rig_id + " is offline: " + r.offline_reason);
-  if (r.session) throw SessionError(409, "rig " + rig_id + " already runs a session (" + r.session->id() + ")");
+  if (!r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.offline_reason);
+  if (r.session) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " already runs a session (" + r.session->id() + ")");
   if (r.config.gating) {
     config::ParseOptions popts = sim::parse_options();
     popts.max_duration_s = options_.max_session_s;
@@ -260,9 +260,9 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
     const bool ok = passed_gating(user, ex.document, ex.plant.preset);
     lock.lock();
     if (!ok)
-      throw SessionError(403, "rig " + rig_id + " needs a completed run of this same experiment on the simulated twin "
+      throw DomainError(ErrorKind::forbidden, "rig " + rig_id + " needs a completed run of this same experiment on the simulated twin "
                                   "without contact events first: run it on the twin, then on the rig");
-    if (r.session || !r.online()) throw SessionError(409, "rig " + rig_id + " became busy or offline; try again");
+    if (r.session || !r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " became busy or offline; try again");
   }
   auto link = r.link;
   const auto hello = *r.hello;

@@ -1,5 +1,7 @@
 // Listener, HTTP session and WebSocket session on Boost.Beast (see server.h).
 #include "maglev/server/server.h"
+#include "maglev/server/frame_codec.h"
+#include "maglev/server/wall_clock.h"
 
 #include "thread_name.h"
 
@@ -132,10 +134,10 @@ class WebSocketSession : public Viewer, public std::enable_shared_from_this<WebS
       return;
     }
     if (binary && dropped_reported_ != dropped_.load()) {
-      // patch this viewer's dropped-frame count into the header (bytes 20..23)
+      // this viewer's dropped-frame count into the header (frame_codec.h)
       auto copy = std::make_shared<std::string>(*message);
       const auto d = static_cast<std::uint32_t>(dropped_.load());
-      std::memcpy(copy->data() + 20, &d, 4);
+      set_frames_dropped(*copy, d);
       dropped_reported_ = d;
       message = copy;
     }
@@ -496,7 +498,7 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
   const std::filesystem::path db(options.database);
   if (options.database != ":memory:" && db.has_parent_path()) std::filesystem::create_directories(db.parent_path());
   m.store = open_sqlite_store(db, options.migrations);
-  const auto now = std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  const auto now = unix_ms();
   if (int n = m.store->abort_running_runs("the server stopped while the run was live", now); n > 0)
     log("marked " + std::to_string(n) + " run(s) left running by an earlier stop as aborted");
   m.sessions = std::make_unique<SessionManager>(*m.store, options, m.metrics);

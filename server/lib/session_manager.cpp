@@ -1,5 +1,8 @@
 // Real-time sessions: admission, pacing, control, streaming and storage (see session_manager.h).
 #include "maglev/server/session_manager.h"
+#include "maglev/server/frame_codec.h"
+#include "maglev/server/wall_clock.h"
+#include "maglev/control/version.h"
 
 #include "maglev/config/json_text.h"
 #include "maglev/sim/simulated_rig.h"
@@ -12,10 +15,6 @@
 #include <array>
 #include <cmath>
 #include <cstring>
-
-#ifndef MAGLEV_VERSION
-#define MAGLEV_VERSION "0.0.0"
-#endif
 
 namespace maglev::server {
 
@@ -31,11 +30,6 @@ constexpr auto kFlushInterval = std::chrono::milliseconds(500);
 constexpr int kWriteAttempts = 3;
 // Changes asked of a rig session that its thread has not applied yet.
 constexpr std::size_t kMaxPendingChanges = 16;
-
-std::int64_t unix_ms() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 std::string new_session_id() {
   unsigned char b[12];
@@ -57,17 +51,6 @@ std::string number_text(double x) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%g", x);
   return buf;
-}
-
-// Sample frame (docs/streaming.md), little-endian:
-//   u32 magic "MLF1" | u32 columns C | u64 first sample | u32 rows N | u32 frames dropped so far
-//   for this viewer (0 here, the viewer patches it) | N·C float64 row-major
-constexpr std::uint32_t kFrameMagic = 0x31464C4Du;   // "MLF1"
-constexpr size_t kFrameHeader = 24;
-
-template <class T>
-void put(std::string& out, size_t at, T v) {
-  std::memcpy(out.data() + at, &v, sizeof v);
 }
 
 }  // namespace
@@ -236,7 +219,7 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
   // What the run would take: in memory while live (a row of doubles and a saturation byte per
   // sample) and in the store (its document and the rows).
   if (samples > options_.max_samples_per_run)
-    throw SessionError(413, "the run would have " + std::to_string(samples) + " samples (duration_s " +
+    throw DomainError(ErrorKind::too_large, "the run would have " + std::to_string(samples) + " samples (duration_s " +
                                 number_text(ex.duration_s) + " s / sample_time_s " + number_text(ex.sample_time_s) +
                                 " s); this server runs at most " +
                                 std::to_string(options_.max_samples_per_run) +
@@ -245,7 +228,7 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
   const std::string document_text = config::safe_dump(ex.document);
   const std::int64_t store_bytes = static_cast<std::int64_t>(document_text.size()) + samples * columns * 8;
   if (const auto backlog = queue_bytes_.load(); backlog > options_.store_queue_high_water_bytes)
-    throw SessionError(503, "the storage writer is " + bytes_text(backlog) + " behind (store_queue_high_water_bytes = " +
+    throw DomainError(ErrorKind::unavailable, "the storage writer is " + bytes_text(backlog) + " behind (store_queue_high_water_bytes = " +
                                 bytes_text(options_.store_queue_high_water_bytes) +
                                 "); new sessions wait until it catches up",
                        5);
@@ -262,7 +245,7 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
     }
     const std::int64_t stored = store_.stored_bytes(owner.id);
     if (stored + pending + store_bytes > options_.max_user_storage_bytes)
-      throw SessionError(413, "your runs take " + bytes_text(stored + pending) + " of your storage quota of " +
+      throw DomainError(ErrorKind::too_large, "your runs take " + bytes_text(stored + pending) + " of your storage quota of " +
                                   bytes_text(options_.max_user_storage_bytes) + " (max_user_storage_bytes), and this run needs " +
                                   bytes_text(store_bytes) + ": delete runs you no longer need (DELETE /api/runs/{id})");
   }
@@ -276,15 +259,15 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
       if (other->owner_id_ == owner.id) ++mine;
     }
     if (live >= options_.max_sessions_total)
-      throw SessionError(429, "the server runs its limit of " + std::to_string(options_.max_sessions_total) +
+      throw DomainError(ErrorKind::busy, "the server runs its limit of " + std::to_string(options_.max_sessions_total) +
                                   " sessions (max_sessions_total); try again later",
                          30);
     if (mine >= options_.max_sessions_per_user)
-      throw SessionError(429, "you already have " + std::to_string(mine) + " live sessions (max_sessions_per_user = " +
+      throw DomainError(ErrorKind::busy, "you already have " + std::to_string(mine) + " live sessions (max_sessions_per_user = " +
                                   std::to_string(options_.max_sessions_per_user) + "); stop one first");
     auto lease = budget_.take(trace_bytes);
     if (!lease)
-      throw SessionError(429, "the live sessions hold " + bytes_text(budget_.used()) + " of the server's " +
+      throw DomainError(ErrorKind::busy, "the live sessions hold " + bytes_text(budget_.used()) + " of the server's " +
                                   bytes_text(budget_.limit()) + " of trace memory (max_live_trace_bytes) and this run needs " +
                                   bytes_text(trace_bytes) + "; try again when sessions have ended, or make the run shorter",
                          30);
@@ -308,7 +291,7 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
     rs.samples_planned = samples;
     rs.columns = s->columns_;
     rs.started_at_ms = unix_ms();
-    rs.software_version = MAGLEV_VERSION;
+    rs.software_version = software_version();
     s->run_id_ = store_.create_run(rs);   // throws StoreError: the lease goes with s
     s->last_action_ = clock_type::now();
   }
@@ -350,7 +333,7 @@ std::vector<std::shared_ptr<LabSession>> SessionManager::list(std::optional<std:
 void SessionManager::start(LabSession& s) {
   std::lock_guard lock(s.mutex_);
   if (s.state_ != SessionState::created)
-    throw SessionError(409, std::string("session is ") + to_string(s.state_) + "; only a created session can start");
+    throw DomainError(ErrorKind::conflict, std::string("session is ") + to_string(s.state_) + "; only a created session can start");
   const auto now = clock_type::now();
   s.state_ = SessionState::running;
   s.t0_ = now;
@@ -364,9 +347,9 @@ void SessionManager::start(LabSession& s) {
 void SessionManager::pause(LabSession& s) {
   std::lock_guard lock(s.mutex_);
   if (s.state_ != SessionState::running)
-    throw SessionError(409, std::string("session is ") + to_string(s.state_) + "; only a running session can pause");
+    throw DomainError(ErrorKind::conflict, std::string("session is ") + to_string(s.state_) + "; only a running session can pause");
   if (s.external_)
-    throw SessionError(409, "a session on the physical rig " + s.rig_id_ +
+    throw DomainError(ErrorKind::conflict, "a session on the physical rig " + s.rig_id_ +
                                 " cannot pause (the rig cannot hold the ball without its controller): stop it instead");
   const auto now = clock_type::now();
   advance(s, now);   // every sample due before the pause is taken
@@ -381,7 +364,7 @@ void SessionManager::pause(LabSession& s) {
 void SessionManager::resume(LabSession& s) {
   std::lock_guard lock(s.mutex_);
   if (s.state_ != SessionState::paused)
-    throw SessionError(409, std::string("session is ") + to_string(s.state_) + "; only a paused session can resume");
+    throw DomainError(ErrorKind::conflict, std::string("session is ") + to_string(s.state_) + "; only a paused session can resume");
   const auto now = clock_type::now();
   s.t0_ += now - s.paused_at_;
   s.state_ = SessionState::running;
@@ -394,7 +377,7 @@ json SessionManager::stop(LabSession& s, const std::string& reason) {
   {
     std::lock_guard lock(s.mutex_);
     if (s.ended())
-      throw SessionError(409, std::string("session has already ended (") + to_string(s.state_) + ")");
+      throw DomainError(ErrorKind::conflict, std::string("session has already ended (") + to_string(s.state_) + ")");
     if (s.external_ && s.runner_active_) {
       // The rig's thread is waiting for the rig's next sample: it ends the session there.
       if (!s.stop_request_) {
@@ -428,16 +411,16 @@ void SessionManager::record_change(LabSession& s, PreparedChange&& change, long 
 json SessionManager::change(LabSession& s, const json& change) {
   std::lock_guard lock(s.mutex_);
   if (s.ended())
-    throw SessionError(409, std::string("session has ended (") + to_string(s.state_) + "); nothing to change");
+    throw DomainError(ErrorKind::conflict, std::string("session has ended (") + to_string(s.state_) + "); nothing to change");
   const auto now = clock_type::now();
   if (s.state_ == SessionState::running && !s.external_) advance(s, now);   // the change lands at the current sample
-  if (s.ended()) throw SessionError(409, "session ended before the change");
-  if (s.stop_request_) throw SessionError(409, "the session is stopping; nothing to change");
+  if (s.ended()) throw DomainError(ErrorKind::conflict, "session ended before the change");
+  if (s.stop_request_) throw DomainError(ErrorKind::conflict, "the session is stopping; nothing to change");
   const long requested_at = s.published_;
   const bool queued = s.external_ && s.runner_active_;
   const long sample = queued ? requested_at + 1 : requested_at;
   if (queued && s.pending_changes_.size() >= kMaxPendingChanges)
-    throw SessionError(429, "the rig has " + std::to_string(kMaxPendingChanges) + " changes waiting for its next sample", 1);
+    throw DomainError(ErrorKind::busy, "the rig has " + std::to_string(kMaxPendingChanges) + " changes waiting for its next sample", 1);
   PreparedChange prepared = s.run_->prepare_change(change, sample);   // throws ConfigError, nothing changed
   json recorded = prepared.recorded;
   if (queued) s.pending_changes_.push_back({std::move(prepared), sample});
@@ -618,30 +601,9 @@ void SessionManager::send_frame(LabSession& s, clock_type::time_point now) {
     s.pending_events_ = json::array();
     broadcast(s, std::make_shared<const std::string>(config::safe_dump(msg)), false);
   }
-  const auto& trace = s.run_->loop().trace();
   const long from = s.frame_from_, to = s.published_;
   if (to <= from) return;
-  const size_t cols = trace.columns();
-  auto frame = std::make_shared<std::string>(kFrameHeader + static_cast<size_t>(to - from) * cols * 8, '\0');
-  put<std::uint32_t>(*frame, 0, kFrameMagic);
-  put<std::uint32_t>(*frame, 4, static_cast<std::uint32_t>(cols));
-  put<std::uint64_t>(*frame, 8, static_cast<std::uint64_t>(from));
-  put<std::uint32_t>(*frame, 16, static_cast<std::uint32_t>(to - from));
-  char* out = frame->data() + kFrameHeader;
-  // Row-major out of the column store: the column pointers once per frame, not per value.
-  std::array<const double*, 64> col{};
-  std::vector<const double*> many;
-  const double** cp = col.data();
-  if (cols > col.size()) {
-    many.resize(cols);
-    cp = many.data();
-  }
-  for (size_t c = 0; c < cols; ++c) cp[c] = trace.column(c).data();
-  for (size_t r = static_cast<size_t>(from); r < static_cast<size_t>(to); ++r)
-    for (size_t c = 0; c < cols; ++c) {
-      std::memcpy(out, cp[c] + r, 8);
-      out += 8;
-    }
+  auto frame = std::make_shared<const std::string>(encode_frame(s.run_->loop().trace(), from, to));
   s.frame_from_ = to;
   broadcast(s, std::move(frame), true);
 }

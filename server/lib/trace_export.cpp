@@ -2,6 +2,7 @@
 #include "trace_export.h"
 
 #include "maglev/config/json_text.h"
+#include "maglev/control/trace.h"
 
 #include <charconv>
 #include <cmath>
@@ -65,7 +66,6 @@ class CsvSource final : public BodySource {
       out += "\n";
       header_sent_ = true;
     }
-    char buf[32];
     while (out.size() - start < kPieceBytes) {
       const TraceChunk* chunk = reader_.current();
       if (!chunk) {
@@ -75,9 +75,8 @@ class CsvSource final : public BodySource {
       std::int64_t& r = reader_.row();
       for (; r < chunk->sample_count && out.size() - start < kPieceBytes; ++r) {
         for (std::size_t c = 0; c < columns_.size(); ++c) {
-          const int n = std::snprintf(buf, sizeof buf, "%.17g", value_at(*chunk, columns_.size(), r, c));
           if (c) out += ',';
-          out.append(buf, static_cast<std::size_t>(n));
+          control::append_csv_number(out, value_at(*chunk, columns_.size(), r, c));
         }
         out += '\n';
       }

@@ -1,16 +1,13 @@
 // `maglev-lab identify DOC.json`: run an identification document (docs/identification.md) on
 // the simulated rig and print the measured points and the fitted model as JSON.
 #include "commands.h"
+#include "maglev/control/version.h"
 
 #include "maglev/config/experiment.h"
 #include "maglev/sim/identification.h"
 
 #include <exception>
 #include <iostream>
-
-#ifndef MAGLEV_VERSION
-#define MAGLEV_VERSION "0.0.0"
-#endif
 
 namespace maglev::cli {
 
@@ -36,7 +33,7 @@ int identify(int argc, char** argv) {
   if (!read_json(doc_path, doc)) return 2;
   try {
     json result = sim::run_identification(doc);
-    json out = {{"software_version", MAGLEV_VERSION}};
+    json out = {{"software_version", maglev::software_version()}};
     for (auto it = result.begin(); it != result.end(); ++it) out[it.key()] = it.value();
     std::cout << out.dump(2) << "\n";
     return 0;

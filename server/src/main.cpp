@@ -4,6 +4,7 @@
 //   maglev-lab backup / healthcheck    online database backup; the container's health probe
 //   maglev-lab version
 #include "commands.h"
+#include "maglev/control/version.h"
 
 #include "maglev/config/design.h"
 #include "maglev/config/experiment.h"
@@ -14,10 +15,6 @@
 #include <sstream>
 #include <iostream>
 #include <string>
-
-#ifndef MAGLEV_VERSION
-#define MAGLEV_VERSION "0.0.0"
-#endif
 
 namespace maglev::cli {
 namespace {
@@ -105,7 +102,7 @@ int main(int argc, char** argv) {
   if (cmd == "backup") return backup(argc, argv);
   if (cmd == "healthcheck") return healthcheck(argc, argv);
   if (cmd == "version" || cmd == "--version") {
-    std::cout << "maglev-lab " << MAGLEV_VERSION << "\n";
+    std::cout << "maglev-lab " << maglev::software_version() << "\n";
     return 0;
   }
   if (cmd == "help" || cmd == "--help" || cmd == "-h") {

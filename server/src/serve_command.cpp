@@ -1,5 +1,6 @@
 // maglev-lab serve: the lab server; maglev-lab users: the administrator's account commands.
 #include "commands.h"
+#include "maglev/server/wall_clock.h"
 
 #include "maglev/server/auth.h"
 #include "maglev/server/options.h"
@@ -22,11 +23,6 @@ std::map<std::string, std::string> environment() {
     if (eq != std::string::npos) env[kv.substr(0, eq)] = kv.substr(eq + 1);
   }
   return env;
-}
-
-std::int64_t unix_ms() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
 }
 
 }  // namespace

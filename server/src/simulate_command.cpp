@@ -1,5 +1,6 @@
 // `maglev-lab simulate DOC.json [--trace FILE.csv]` and `maglev-lab presets`.
 #include "commands.h"
+#include "maglev/control/version.h"
 
 #include "maglev/config/experiment.h"
 #include "maglev/control/loop.h"
@@ -9,10 +10,6 @@
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
-
-#ifndef MAGLEV_VERSION
-#define MAGLEV_VERSION "0.0.0"
-#endif
 
 namespace maglev::cli {
 
@@ -49,7 +46,7 @@ int simulate(int argc, char** argv) {
     const sim::BatchRun run = sim::run_batch(doc, options);
     const control::Metrics& m = run.metrics;
     const control::Loop& loop = *run.loop;
-    json out = {{"software_version", MAGLEV_VERSION},
+    json out = {{"software_version", maglev::software_version()},
                 {"document", run.experiment.document},
                 {"samples", loop.samples_done()},
                 {"metrics", config::metrics_to_json(m)},

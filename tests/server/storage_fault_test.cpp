@@ -198,8 +198,8 @@ TEST(StorageFaults, ABacklogAboveTheHighWaterMarkRefusesNewSessionsNotTheLiveOne
     try {
       auto s = rig.sessions->create(rig.ana, document(0.2), false);
       rig.sessions->stop(*s);
-    } catch (const SessionError& e) {
-      if (e.status() == 503) {
+    } catch (const DomainError& e) {
+      if (e.kind() == ErrorKind::unavailable) {
         ++refused;
         why = e.what();
         EXPECT_GT(e.retry_after_s(), 0);

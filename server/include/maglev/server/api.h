@@ -1,7 +1,8 @@
 // The lab's HTTP API as plain functions from request to response (the Beast examples' style):
-// the network code (server.h) calls App::handle for every HTTP request, and tests call it
-// without sockets. Routes are listed once in App::routes(); the OpenAPI document
-// (server/openapi.json, served at /api/openapi.json) is checked against that list by a test.
+// the network code (server.h) calls App::respond for every HTTP request, and tests call it
+// without sockets. Each route is {method, pattern, summary, handler}, listed once in one table
+// (App::routes(), gathered from one file per resource in server/lib/routes/); the OpenAPI
+// document (server/openapi.json, served at /api/openapi.json) is checked against it by a test.
 #pragma once
 
 #include "maglev/server/auth.h"
@@ -32,15 +33,6 @@ struct RequestContext {
   std::string peer;     // the connection's remote address (the client, or a reverse proxy)
 };
 
-struct Route {
-  http::verb method;
-  std::string pattern;  // "/api/runs/{id}"; segments in braces match one path segment
-  std::string summary;
-  // Exempt from the CSRF checks of state-changing requests (JSON only, same origin): for a
-  // route that a foreign site posts to by design (an LMS launch). None is, today.
-  bool cross_site = false;
-};
-
 // A long answer produced piece by piece (a trace export): the network layer writes the head
 // with chunked transfer encoding, then asks for each next piece on a handler thread once the
 // previous one is written, so that memory stays flat whatever the length, and a long export
@@ -60,6 +52,23 @@ struct Answer {
   std::unique_ptr<BodySource> stream;   // set: the body comes from here
 };
 
+struct Lab;    // the services the handlers use (server/lib/routes/lab.h)
+struct Call;   // one request being answered: its user, path parameters, query (server/lib/api_util.h)
+
+// A route's handler: a plain function from the request to its answer. It throws an HttpError
+// or a domain error to refuse; App::respond turns every error into an answer.
+using Handler = Answer (*)(Lab& lab, Call& call);
+
+struct Route {
+  http::verb method;
+  std::string pattern;  // "/api/runs/{id}"; segments in braces match one path segment
+  std::string summary;
+  Handler handler = nullptr;
+  // Exempt from the CSRF checks of state-changing requests (JSON only, same origin): for a
+  // route that a foreign site posts to by design (an LMS launch). None is, today.
+  bool cross_site = false;
+};
+
 // The OpenAPI 3 document of the whole API (compiled in from server/openapi.json).
 const nlohmann::json& openapi_document();
 
@@ -67,10 +76,11 @@ class GradingJobs;   // grading_jobs.h
 
 class App {
  public:
+  ~App();
   App(Store& store, SessionManager& sessions, const ServerOptions& options, ServerMetrics& metrics);
   // The runner of grading jobs (submissions and regrades are queued in the store and the runner
   // woken). Without one, jobs stay queued until a runner starts.
-  void set_grading_jobs(GradingJobs* jobs) { grading_jobs_ = jobs; }
+  void set_grading_jobs(GradingJobs* jobs);
 
   // Answers a request. Never throws: an error of any kind becomes a JSON error answer (an
   // unexpected one a logged 500), and every answer carries the security headers.
@@ -91,23 +101,20 @@ class App {
   ClientInfo client_of(const Request& request, const RequestContext& context) const;
 
   // The physical rigs (null on a server without any): rig routes answer 404 "no physical rig".
-  void set_rigs(RigManager* rigs) { rigs_ = rigs; }
+  void set_rigs(RigManager* rigs);
   static const std::vector<Route>& routes();
   const ServerOptions& options() const { return options_; }
-  SessionManager& sessions() { return sessions_; }
-  ServerMetrics& metrics() { return metrics_; }
+  SessionManager& sessions();
+  ServerMetrics& metrics();
 
   // Creates the demo instructor and student when the database has no user; returns the lines
   // to print (the passwords, once), or nothing.
   std::vector<std::string> create_demo_accounts();
 
  private:
-  struct Call;
+  // Finds the route (the router: the only place that compares paths with patterns), signs the
+  // caller in, checks CSRF, and calls the handler; a path outside the API is a static file.
   Answer dispatch(Call& call);
-  // Courses, assignments, submissions and grades (course_api.cpp); the physical rigs and their
-  // queue (rig_api.cpp). Each answers the routes it owns and returns nothing for the others.
-  std::optional<Response> dispatch_courses(Call& call);
-  std::optional<Response> dispatch_rigs(Call& call);
   // The signed-in user of a token (Bearer header first, then the session cookie).
   void authenticate(Call& call);
   // The CSRF defence of a state-changing request that is not Bearer-authenticated
@@ -115,20 +122,11 @@ class App {
   void check_cross_site(const Call& call) const;
   // Whether an Origin header value is this server's own (or an allowed one).
   bool origin_allowed(const Request& request, const ClientInfo& client, std::string_view origin) const;
-  Response sign_in(Call& call, bool cookie);
 
-  Store& store_;
-  SessionManager& sessions_;
   ServerOptions options_;
-  ServerMetrics& metrics_;
   TrustedProxies proxies_;
-  FailureThrottle sign_in_throttle_;
-  FailureThrottle join_throttle_{20000};
-  std::string device_key_;             // signs the device cookies (Store::server_secret)
-  std::atomic<int> replays_running_{0};
   std::string security_policy_;        // the Content-Security-Policy header's value
-  RigManager* rigs_ = nullptr;
-  GradingJobs* grading_jobs_ = nullptr;
+  std::unique_ptr<Lab> lab_;           // what the handlers use
 };
 
 // Percent-decoding of a URL path or query component; nullopt for a malformed escape.

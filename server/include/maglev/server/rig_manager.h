@@ -46,15 +46,15 @@ class RigManager {
   // names for instructors).
   nlohmann::json list(const User& viewer);
   nlohmann::json describe(const User& viewer, const std::string& rig_id);
-  // Each throws SessionError: 404 for an unknown rig, 409 when the action does not apply now,
-  // 403 for a student doing an instructor's action.
+  // Each throws DomainError: not_found for an unknown rig, conflict when the action does not
+  // apply now, forbidden for a student doing an instructor's action.
   nlohmann::json join(const User& user, const std::string& rig_id);
   nlohmann::json leave(const User& user, const std::string& rig_id);
   nlohmann::json end_slot(const User& instructor, const std::string& rig_id);
   nlohmann::json set_in_service(const User& instructor, const std::string& rig_id, bool in_service);
 
   // A real-time session of `document` on the rig: the caller must hold the rig's slot (and
-  // pass its gating); the rig must be online, in service and free. Throws SessionError or
+  // pass its gating); the rig must be online, in service and free. Throws DomainError or
   // config::ConfigError (for the document, or a sample time the rig does not run at).
   std::shared_ptr<LabSession> create_session(const User& user, const std::string& rig_id,
                                              const nlohmann::json& document, bool start);

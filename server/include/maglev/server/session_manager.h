@@ -36,6 +36,7 @@
 #pragma once
 
 #include "maglev/server/live_run.h"
+#include "maglev/server/domain_error.h"
 #include "maglev/server/options.h"
 #include "maglev/server/server_metrics.h"
 #include "maglev/server/store.h"
@@ -71,17 +72,6 @@ class Viewer {
 enum class SessionState { created, running, paused, completed, stopped, fault, aborted };
 const char* to_string(SessionState state);
 
-class SessionError : public std::runtime_error {
- public:
-  SessionError(int status, std::string message, int retry_after_s = 0)
-      : std::runtime_error(std::move(message)), status_(status), retry_after_s_(retry_after_s) {}
-  int status() const { return status_; }   // the HTTP status that reports it
-  int retry_after_s() const { return retry_after_s_; }   // > 0: worth trying again after this long
-
- private:
-  int status_;
-  int retry_after_s_;
-};
 
 // Trace memory reserved against max_live_trace_bytes, given back when the lease goes.
 class TraceBudget {
@@ -188,14 +178,14 @@ class SessionManager {
   SessionManager(const SessionManager&) = delete;
   SessionManager& operator=(const SessionManager&) = delete;
 
-  // Parses the document (throws config::ConfigError), checks the limits (throws SessionError:
-  // 413 past max_samples_per_run or the user's storage quota, 429 past a count or the live
-  // trace budget, 503 while the writer's backlog is above its high-water mark), stores the run
+  // Parses the document (throws config::ConfigError), checks the limits (throws DomainError:
+  // too_large past max_samples_per_run or the user's storage quota, busy past a count or the
+  // live trace budget, unavailable while the writer's backlog is above its high-water mark), stores the run
   // (outcome running), reserves its trace and returns the session, created (not started)
   // unless start is true.
   std::shared_ptr<LabSession> create(const User& owner, const nlohmann::json& document, bool start);
   // The same on a physical rig (rig_manager.h): make_plant builds the rig's driver from the
-  // parsed experiment (and may throw config::ConfigError or SessionError); the run is stored
+  // parsed experiment (and may throw config::ConfigError or DomainError); the run is stored
   // with rig = rig_id, and the viewers' hello gives rig_range as the command range. The
   // scheduler does not step it: the rig's thread calls start_external() once the session is
   // running and then step_external() until it returns false.
@@ -218,12 +208,12 @@ class SessionManager {
   std::shared_ptr<LabSession> find(const std::string& id);
   std::vector<std::shared_ptr<LabSession>> list(std::optional<std::int64_t> owner_id);
 
-  // The control interface of a session. Each answers at once and throws SessionError 409 when
+  // The control interface of a session. Each answers at once and throws DomainError (conflict) when
   // the session is not in a state that allows it. stop() returns the session's status with
   // stop_at_sample, the sample at which the stop takes effect; change() (LiveRun's changes,
   // recorded in the run) returns the recorded change with "sample", where it takes effect, and
   // "requested_at_sample", the sample the session had reached; it throws config::ConfigError for
-  // a bad change and SessionError 429 with too many changes waiting for a rig.
+  // a bad change and DomainError (busy) with too many changes waiting for a rig.
   void start(LabSession& s);
   void pause(LabSession& s);
   void resume(LabSession& s);

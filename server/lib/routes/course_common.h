@@ -1,0 +1,58 @@
+// Helpers of the course, assignment and job routes (docs/grading.md). Access: a resource the
+// caller may not see is 404 (ids do not leak); a route of the wrong role is 403. The teacher of
+// a course is its instructor (the creator) or an admin. Students never get an assignment's
+// hidden plants nor an instructor's view of a grade.
+#pragma once
+
+#include "lab.h"
+
+#include "maglev/grading/assignment.h"
+#include "maglev/server/course_store.h"
+
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace maglev::server {
+namespace course_detail {
+
+constexpr std::size_t kMaxNameLength = 200;
+constexpr std::size_t kMaxCommentLength = 4000;
+constexpr std::size_t kMaxEnrolList = 2000;
+
+std::string new_join_code();             // 8 characters of an alphabet without look-alikes
+std::string iso_utc(std::int64_t ms);    // 2026-12-16T19:45:00Z
+std::string points_text(double p);       // at most 2 decimals, no trailing zeros
+HttpError bad(std::string message);      // 400
+HttpError not_found(const std::string& what);
+const User& need_instructor(const User& u);
+bool is_teacher(const User& u, const Course& c);
+// A required name of 1 to kMaxNameLength characters.
+std::string name_field(const json& body, const char* key, const std::string& what);
+// Absent: nullopt; null: "none"; else an integer ≥ minimum.
+std::optional<std::optional<std::int64_t>> nullable_int(const json& body, const char* key, std::int64_t minimum);
+json optional_json(const std::optional<std::int64_t>& v);
+
+json course_json(const Course& c, bool teacher);
+json student_spec(const json& spec);     // the spec without its hidden plants
+json assignment_json(const AssignmentRecord& a, bool teacher);
+std::optional<double> final_points(const SubmissionRecord& s);   // the override, else the grade
+json submission_json(const SubmissionRecord& s, const AssignmentRecord& a, bool teacher);
+json job_json(const JobRecord& j, GradingJobs* runner);
+std::string csv_field(const std::string& text);                  // always quoted (RFC 4180)
+std::string csv_row(const std::vector<std::string>& fields);
+
+// The course of {id} for its teacher only (students: 403, other instructors: 404).
+Course teacher_course(CourseStore& courses, const User& u, std::int64_t id);
+// The course for its teacher or an enrolled student; sets *teacher.
+Course visible_course(CourseStore& courses, const User& u, std::int64_t id, bool* teacher);
+AssignmentRecord assignment_of(CourseStore& courses, const std::string& id_text);
+// The assignment with its course, for the course's teacher only.
+std::pair<AssignmentRecord, Course> teacher_assignment(CourseStore& courses, const User& u, const std::string& id_text);
+// An assignment's grading spec, or 400 naming each problem at body.spec.
+grading::Assignment parse_spec(const json& spec);
+
+}  // namespace course_detail
+using namespace course_detail;
+}  // namespace maglev::server

@@ -1,0 +1,55 @@
+// What the route handlers work with, and the route table of each resource. Internal to the
+// server library: App (api.cpp) owns one Lab and gathers the tables in App::routes().
+//
+// A handler is a plain function `Answer f(Lab&, Call&)` in the file of its resource; it reads
+// the request from the Call (path parameters already matched by the router, the user already
+// signed in) and answers or throws. Nothing outside the router compares paths with patterns.
+#pragma once
+
+#include "api_util.h"
+
+#include "maglev/server/auth.h"
+
+#include <atomic>
+#include <string>
+#include <vector>
+
+namespace maglev::server {
+
+class GradingJobs;
+class RigManager;
+
+struct Lab {
+  Lab(Store& store_, SessionManager& sessions_, const ServerOptions& options_, ServerMetrics& metrics_)
+      : store(store_), sessions(sessions_), options(options_), metrics(metrics_) {}
+  Lab(const Lab&) = delete;
+  Lab& operator=(const Lab&) = delete;
+
+  Store& store;
+  SessionManager& sessions;
+  const ServerOptions& options;
+  ServerMetrics& metrics;
+  RigManager* rigs = nullptr;              // null: the server has no physical rig
+  GradingJobs* grading_jobs = nullptr;     // null: jobs stay queued until a runner starts
+  FailureThrottle sign_in_throttle;        // failed sign-ins (auth_routes.cpp)
+  FailureThrottle join_throttle{20000};    // wrong join codes (course_routes.cpp)
+  std::string device_key;                  // signs the device cookies (Store::server_secret)
+  std::atomic<int> replays_running{0};     // replays computing now (run_routes.cpp)
+};
+
+// The routes of each resource, in the order the router tries them.
+std::vector<Route> ops_routes();          // ops_routes.cpp: health, metrics, OpenAPI, version
+std::vector<Route> auth_routes();         // auth_routes.cpp: sign-in, sign-out, me, tokens
+std::vector<Route> user_routes();         // user_routes.cpp: accounts (admin)
+std::vector<Route> preset_routes();       // preset_routes.cpp: presets and the design preview
+std::vector<Route> session_routes();      // session_routes.cpp: live sessions
+std::vector<Route> run_routes();          // run_routes.cpp: stored runs, exports, replay
+std::vector<Route> rig_routes();          // rig_routes.cpp: physical rigs and their queues
+std::vector<Route> course_routes();       // course_routes.cpp: courses and enrolments
+std::vector<Route> assignment_routes();   // assignment_routes.cpp: assignments, submissions, grades
+std::vector<Route> job_routes();          // job_routes.cpp: grading jobs
+
+// A path outside the API: a file of the front end (static_files.cpp).
+Answer static_file(const Lab& lab, const Call& call, const std::string& path, const std::vector<std::string>& segments);
+
+}  // namespace maglev::server

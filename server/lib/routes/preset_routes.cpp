@@ -1,0 +1,70 @@
+// The presets (the three rigs' nominal models with their parameters, paper designs and
+// controller tables) and the design preview: a controller's gains and poles before a run.
+#include "lab.h"
+
+#include "maglev/config/controller_schema.h"
+#include "maglev/config/design.h"
+#include "maglev/config/experiment.h"
+#include "maglev/sim/simulated_rig.h"
+
+namespace maglev::server {
+namespace {
+
+json preset_json(const std::string& p) {
+  auto model = control::make_nominal_model(p);
+  json params = json::array();
+  for (const auto& s : model->parameter_specs())
+    params.push_back({{"name", s.name}, {"value", model->get(s.name)}, {"unit", s.unit}, {"min", s.min}, {"max", s.max},
+                      {"description", s.description}});
+  json extra = json::array();
+  const auto sim_options = sim::parse_options();
+  for (const auto& e : sim_options.extra_plant_parameters.at(p))
+    extra.push_back({{"name", e.name}, {"min", e.min}, {"max", e.max}, {"description", e.description}});
+  return {{"preset", p},
+          {"operating_gap_m", model->operating_gap_m()},
+          {"input", {{"min", model->input_min()}, {"max", model->input_max()}, {"unit", model->input_unit()}}},
+          {"parameters", params},
+          {"simulation_parameters", extra},
+          {"designs", config::paper_designs(p)},
+          // every controller type with its parameters' limits: the table parse_controller reads
+          {"controllers", config::controller_schema(*model)}};
+}
+
+Answer presets(Lab& lab, Call& call) {
+  call.need_user();
+  json out = json::array();
+  for (const std::string& p : control::preset_names()) out.push_back(preset_json(p));
+  return reply(call, {{"presets", out}, {"min_sample_time_s", config::kMinSampleTime_s},
+                      {"max_sample_time_s", config::kMaxSampleTime_s}, {"max_session_s", lab.options.max_session_s}});
+}
+
+// The controller is read as in an experiment document (the same paths in its errors), on the
+// preset's nominal plant, for one sample.
+Answer preview(Lab&, Call& call) {
+  call.need_user();
+  const json body = object_with(parse_body(call.req), {"plant", "controller", "sample_time_s"}, "body");
+  json doc = {{"controller", body.value("controller", json())},
+              {"reference", {{"type", "constant"}}},
+              {"sample_time_s", body.value("sample_time_s", json(0.001))}};
+  doc["duration_s"] = doc["sample_time_s"];
+  doc["plant"] = body.contains("plant") && body["plant"].is_object() && body["plant"].contains("preset")
+                     ? json{{"preset", body["plant"]["preset"]}}
+                     : body.value("plant", json());
+  const auto ex = config::parse_experiment(doc, sim::parse_options());
+  return reply(call, {{"controller", ex.document["controller"]},
+                      {"output_min", ex.controller->output_min()},
+                      {"output_max", ex.controller->output_max()},
+                      {"design", config::design_summary(ex)}});
+}
+
+}  // namespace
+
+std::vector<Route> preset_routes() {
+  using v = http::verb;
+  return {
+      {v::get, "/api/presets", "presets with their parameters and paper designs", presets},
+      {v::post, "/api/controllers/preview", "a controller's resulting gains and closed-loop poles, before running", preview},
+  };
+}
+
+}  // namespace maglev::server
