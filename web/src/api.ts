@@ -1,4 +1,7 @@
-// Thin fetch wrapper: relative URLs, the HttpOnly session cookie (same-origin), JSON errors.
+// Thin fetch wrapper: relative URLs, the HttpOnly session cookie (same-origin), JSON errors;
+// and the shapes of the server's answers that the pages read (server/openapi.json).
+import type { ExperimentDocument } from './experiment';
+import type { Change } from './session';
 
 export interface Issue { path: string; value?: unknown; message: string }
 
@@ -12,7 +15,8 @@ export class ApiError extends Error {
   }
 }
 
-export async function api<T = any>(method: string, url: string, body?: unknown): Promise<T> {
+/** The answer of `method url` (JSON, typed `T` by the caller), or throws an ApiError. */
+export async function api<T = unknown>(method: string, url: string, body?: unknown): Promise<T> {
   const init: RequestInit = { method, credentials: 'same-origin', headers: {} };
   // The server carries out a state-changing request only when it says application/json (its
   // CSRF defence, docs/security.md), with or without a body.
@@ -27,13 +31,14 @@ export async function api<T = any>(method: string, url: string, body?: unknown):
     throw new ApiError(0, 'the server cannot be reached');
   }
   const text = await res.text();
-  let data: any = null;
+  let data: unknown = null;
   if (text) {
     try { data = JSON.parse(text); } catch { data = text; }
   }
   if (!res.ok) {
-    const msg = data && typeof data === 'object' && typeof data.error === 'string' ? data.error : `${res.status} ${res.statusText}`;
-    const issues = data && Array.isArray(data.issues) ? (data.issues as Issue[]) : [];
+    const err = data && typeof data === 'object' ? (data as { error?: unknown; issues?: unknown }) : null;
+    const msg = err && typeof err.error === 'string' ? err.error : `${res.status} ${res.statusText}`;
+    const issues = err && Array.isArray(err.issues) ? (err.issues as Issue[]) : [];
     throw new ApiError(res.status, msg, issues);
   }
   return data as T;
@@ -87,12 +92,16 @@ export interface PresetsResponse {
   max_session_s: number;
 }
 
+/** A run's outcome: running while its session lives, then how it ended (docs/storage.md). */
+export type RunOutcome = 'running' | 'completed' | 'stopped' | 'aborted' | 'fault';
+
 export interface RunSummary {
   id: number;
   owner?: string;
   preset: string;
   controller_type: string;
-  outcome: string;
+  rig?: string;
+  outcome: RunOutcome;
   reason?: string;
   sample_time_s: number;
   samples_planned: number;
@@ -103,8 +112,8 @@ export interface RunSummary {
   metrics?: Record<string, number | null>;
 }
 export interface RunDetail extends RunSummary {
-  document: any;
+  document: ExperimentDocument;   // as run: the defaults explicit
   columns: string[];
-  changes: { sample: number; at_ms?: number; change: any }[];
+  changes: { sample: number; at_ms?: number; change: Change }[];
 }
 export interface Trace { rows: number; columns: string[]; data: Record<string, number[]> }

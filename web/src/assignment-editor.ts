@@ -4,9 +4,12 @@
 // parameters}. Everything is checked in the page first; the server's issues (their JSON paths,
 // with or without the leading "spec.") are shown next to the field they name.
 import { api, ApiError, type Issue, type Preset, type PresetsResponse } from './api';
+import { byId, find } from './dom';
+import type { Reference } from './experiment';
 import { Field, showIssues, clearErrors, type FieldSpec } from './fields';
 import { el, esc, fmt, metricInfo, PRESET_LABEL } from './format';
 import { COMPARISONS, type Assignment, type Criterion, type HiddenPlant, type Spec } from './grades';
+import { setPath } from './json-path';
 import { REF_TYPES, referenceSpecs, parseSteps, type Travel } from './reference';
 
 export const METRICS = ['settling_time_s', 'overshoot_pct', 'steady_state_error_m', 'rise_time_s', 'rmse_m', 'mae_m', 'error_std_m', 'iae', 'ise',
@@ -19,13 +22,6 @@ export function boundUnit(metric: string): string {
   if (metric === 'contact_events' || metric === 'slip_events') return 'count';
   for (const [suf, u] of [['_pct', '%'], ['_m', 'm'], ['_s', 's'], ['_A', 'A']] as const) if (metric.endsWith(suf)) return u;
   return '';
-}
-
-function setPath(obj: any, path: string, v: unknown) {
-  const parts = path.split('.');
-  let o = obj;
-  for (let i = 0; i < parts.length - 1; i++) o = o[parts[i]] ??= {};
-  o[parts[parts.length - 1]] = v;
 }
 
 const isObjOfNumbers = (v: unknown, keys: string[], range?: [number, number]): string | null => {
@@ -59,7 +55,11 @@ export class AssignmentEditor {
   private expFields: Field[] = [];
   private rubric: Row[] = [];
   private hidden: Row[] = [];
-  private els: Record<string, HTMLElement> = {};
+  private els!: {
+    top: HTMLElement; preset: HTMLSelectElement; reftype: HTMLSelectElement; ref: HTMLElement; exp: HTMLElement; checks: HTMLElement;
+    allowedErr: HTMLElement; rubric: HTMLElement; hidden: HTMLElement; pre: HTMLPreElement; error: HTMLElement; total: HTMLElement;
+    names: HTMLElement; rig: HTMLInputElement;
+  };
   onSaved?: (a: Assignment) => void;
   onCancel?: () => void;
 
@@ -108,10 +108,8 @@ export class AssignmentEditor {
         <div class="submit-row"><button type="submit" class="primary">${a ? 'Save changes' : 'Create assignment'}</button><button type="button" class="cancel">Cancel</button>
           ${a ? '<span class="hint">Changing the spec raises the rubric version; existing grades keep theirs until you regrade.</span>' : ''}</div>
       </form>`;
-    const q = (s: string) => this.root.querySelector(s) as HTMLElement;
-    this.els = { top: q('.ed-top'), preset: q('#ed-preset'), reftype: q('#ed-reftype'), ref: q('.ed-ref'), exp: q('.ed-exp'), checks: q('.allowed .checks'),
-      allowedErr: q('.allowed .err'), rubric: q('.ed-rubric'), hidden: q('.ed-hidden'), pre: q('.doc-preview pre'), error: q('.ed-error'),
-      total: q('.total-points'), names: q('.ed-param-names') };
+    const root = this.root;
+    const q = (s: string) => find(root, s, HTMLElement);
     this.top = [
       new Field({ path: 'title', label: 'Title', kind: 'text', value: a?.title ?? spec.name ?? '', check: (v) => (String(v).length > 200 ? 'at most 200 characters' : null) }),
       new Field({ path: 'deadline_ms', label: 'Deadline', kind: 'text', value: toLocalInput(a?.deadline_ms ?? null), optional: true, hint: 'your local time; empty: none' }),
@@ -120,26 +118,31 @@ export class AssignmentEditor {
     (this.top[1].input as HTMLInputElement).type = 'datetime-local';
     const rig = el('div', { class: 'field check-field', 'data-path': 'rig_required' });
     rig.innerHTML = `<label class="choice"><input type="checkbox" name="rig_required" ${a?.rig_required ? 'checked' : ''}> A run on a physical rig is required</label><div class="hint">the submission must come from a completed run on a rig (not sim)</div>`;
-    this.els.rig = rig.querySelector('input') as HTMLElement;
+    this.els = {
+      top: q('.ed-top'), preset: byId('ed-preset', HTMLSelectElement, root), reftype: byId('ed-reftype', HTMLSelectElement, root), ref: q('.ed-ref'),
+      exp: q('.ed-exp'), checks: q('.allowed .checks'), allowedErr: q('.allowed .err'), rubric: q('.ed-rubric'), hidden: q('.ed-hidden'),
+      pre: find(root, '.doc-preview pre', HTMLPreElement), error: q('.ed-error'), total: q('.total-points'), names: q('.ed-param-names'),
+      rig: find(rig, 'input', HTMLInputElement),
+    };
     this.els.top.append(...this.top.map((f) => f.wrap), rig);
     this.top[0].wrap.classList.add('title-field');
 
-    (this.els.preset as HTMLSelectElement).value = spec.preset;
-    (this.els.reftype as HTMLSelectElement).value = spec.reference?.type ?? 'constant';
+    this.els.preset.value = spec.preset;
+    this.els.reftype.value = spec.reference?.type ?? 'constant';
     this.selectPreset(spec.preset, spec);
-    this.els.preset.addEventListener('change', () => this.selectPreset((this.els.preset as HTMLSelectElement).value, null));
-    this.els.reftype.addEventListener('change', () => { this.buildRef((this.els.reftype as HTMLSelectElement).value, null); this.preview(); });
+    this.els.preset.addEventListener('change', () => this.selectPreset(this.els.preset.value, null));
+    this.els.reftype.addEventListener('change', () => { this.buildRef(this.els.reftype.value, null); this.preview(); });
     for (const c of spec.rubric ?? []) this.addCriterion(c);
     for (const h of spec.hidden_plants ?? []) this.addHidden(h);
     q('.add-criterion').addEventListener('click', () => { this.addCriterion(null); this.preview(); });
     q('.add-hidden').addEventListener('click', () => { this.addHidden(null); this.preview(); });
-    const form = q('form.editor') as HTMLFormElement;
+    const form = find(root, 'form.editor', HTMLFormElement);
     form.addEventListener('input', () => this.preview());
     form.addEventListener('change', () => this.preview());
     form.addEventListener('submit', (e) => { e.preventDefault(); void this.save(); });
     q('.cancel').addEventListener('click', () => this.onCancel?.());
     this.preview();
-    (q('h3') as HTMLElement).focus();
+    q('h3').focus();
   }
 
   private travel(): Travel {
@@ -152,7 +155,7 @@ export class AssignmentEditor {
     if (!spec && this.base.preset !== name) {   // a preset's plant parameters and initial gap do not carry over to another
       delete this.base.plant;
     }
-    this.buildRef((this.els.reftype as HTMLSelectElement).value, spec?.reference ?? null);
+    this.buildRef(this.els.reftype.value, spec?.reference ?? null);
     const tr = this.travel();
     const old = new Map(this.expFields.map((f) => [f.spec.path, f.raw()]));
     const val = (p: string, fromSpec: unknown, dflt: string) => old.get(p) ?? (fromSpec === undefined || fromSpec === null ? dflt : String(fromSpec));
@@ -182,10 +185,10 @@ export class AssignmentEditor {
     this.preview();
   }
 
-  private buildRef(type: string, ref: any | null) {
+  private buildRef(type: string, ref: Reference | null) {
     const specs = referenceSpecs(type, this.travel()).map((s): FieldSpec => {
       const k = s.path.slice('reference.'.length);
-      if (ref && k in ref) return { ...s, value: k === 'steps' ? (ref.steps as any[]).map((x) => `${x.time_s} ${x.value_m}`).join('\n') : String(ref[k]) };
+      if (ref && k in ref) return { ...s, value: k === 'steps' ? (ref.steps ?? []).map((x) => `${x.time_s} ${x.value_m}`).join('\n') : String(ref[k as keyof Reference]) };
       return s;
     });
     this.refFields = specs.map((s) => new Field(s));
@@ -213,7 +216,7 @@ export class AssignmentEditor {
     const row = { wrap, fields };
     fields[0].input.addEventListener('change', () => {
       const u = boundUnit(fields[0].input.value);
-      (fields[2].wrap.querySelector('.unit') ?? fields[2].wrap.querySelector('label')!.appendChild(el('span', { class: 'unit' }))).textContent = u ? ` (${u})` : '';
+      (fields[2].wrap.querySelector('.unit') ?? find(fields[2].wrap, 'label', HTMLElement).appendChild(el('span', { class: 'unit' }))).textContent = u ? ` (${u})` : '';
     });
     rm.addEventListener('click', () => { this.rubric = this.rubric.filter((r) => r !== row); this.renumber(); this.preview(); });
     this.rubric.push(row);
@@ -249,8 +252,8 @@ export class AssignmentEditor {
     for (const [rows, key] of [[this.rubric, 'rubric'], [this.hidden, 'hidden_plants']] as const) {
       rows.forEach((r, i) => {
         r.wrap.dataset.index = String(i);
-        (r.wrap.querySelector('.row-n') as HTMLElement).textContent = String(i + 1);
-        const rm = r.wrap.querySelector('.remove') as HTMLElement;
+        find(r.wrap, '.row-n', HTMLElement).textContent = String(i + 1);
+        const rm = find(r.wrap, '.remove', HTMLElement);
         rm.setAttribute('aria-label', `Remove ${key === 'rubric' ? 'criterion' : 'hidden plant'} ${i + 1}`);
         for (const f of r.fields) {
           f.spec.path = f.spec.path.replace(/^[a-z_]+\[\d+\]/, `${key}[${i}]`);
@@ -277,7 +280,7 @@ export class AssignmentEditor {
     const title = String(get(this.top[0]) ?? '');
     spec.name = title;
     spec.preset = this.preset.preset;
-    spec.reference = { type: (this.els.reftype as HTMLSelectElement).value };
+    spec.reference = { type: this.els.reftype.value };
     for (const f of this.refFields) {
       let v = get(f);
       if (v === undefined) continue;
@@ -302,7 +305,7 @@ export class AssignmentEditor {
       return { metric: m, comparison: c, bound: b, points: p };
     });
     const rubricErr = spec.rubric.length ? '' : 'Add at least one criterion.';
-    if (show) (this.root.querySelector('[data-path-group="rubric"]') as HTMLElement).textContent = rubricErr;
+    if (show) find(this.root, '[data-path-group="rubric"]', HTMLElement).textContent = rubricErr;
     spec.hidden_plants = this.hidden.map((r) => {
       const [name, seed, variations, parameters] = r.fields.map(get);
       const h: any = { seed };
@@ -326,7 +329,7 @@ export class AssignmentEditor {
       }
       return null;
     }
-    return { title, spec, deadline_ms: deadline, attempt_limit: limit ?? null, rig_required: (this.els.rig as HTMLInputElement).checked };
+    return { title, spec, deadline_ms: deadline, attempt_limit: limit ?? null, rig_required: this.els.rig.checked };
   }
 
   private preview() {
@@ -344,7 +347,7 @@ export class AssignmentEditor {
     this.root.querySelectorAll('[data-path-group]').forEach((g) => (g.textContent = ''));
     const body = this.body(true);
     if (!body) return;
-    const btn = this.root.querySelector('button[type=submit]') as HTMLButtonElement;
+    const btn = find(this.root, 'button[type=submit]', HTMLButtonElement);
     btn.disabled = true;
     try {
       const a = this.existing

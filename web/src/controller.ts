@@ -63,7 +63,7 @@ export function checkParam(p: ControllerParam, v: unknown): string | null {
       return null;
     }
     case 'reference':
-      return v && typeof v === 'object' && !Array.isArray(v) && typeof (v as any).type === 'string' ? null : 'must be a profile object with a "type", e.g. {"type": "constant", "value": 0.3}';
+      return v && typeof v === 'object' && !Array.isArray(v) && typeof (v as { type?: unknown }).type === 'string' ? null : 'must be a profile object with a "type", e.g. {"type": "constant", "value": 0.3}';
   }
   return null;
 }

@@ -3,16 +3,19 @@
 // runs or the lab bench's current controller — and see their grade: the nominal plant's
 // breakdown and, for the hidden plants, only "k of n passed".
 import { api, ApiError, type RunSummary } from './api';
+import { refText } from './describe';
+import { byId, find } from './dom';
+import type { ControllerSpec, ExperimentDocument } from './experiment';
 import { el, esc, fmt, metricText, PRESET_LABEL } from './format';
 import { criterionText, pollJob, pointsText, studentGrade, when, type Assignment, type Course, type Job, type Submission } from './grades';
 
 /** The lab bench's current experiment document, or null while a field is invalid. */
-export type BenchDocument = () => any | null;
+export type BenchDocument = () => ExperimentDocument | null;
 
 export class StudentCourses {
   private root: HTMLElement;
   private bench: BenchDocument;
-  private els: Record<string, HTMLElement> = {};
+  private readonly els: { code: HTMLInputElement; msg: HTMLElement; error: HTMLElement; list: HTMLElement };
 
   constructor(root: HTMLElement, bench: BenchDocument) {
     this.root = root;
@@ -25,13 +28,15 @@ export class StudentCourses {
       </form>
       <div class="c-error form-error" role="alert"></div>
       <div class="my-courses"></div>`;
-    const q = (s: string) => root.querySelector(s) as HTMLElement;
-    this.els = { code: q('#join-code'), msg: q('.join-msg'), error: q('.c-error'), list: q('.my-courses') };
-    q('form.join').addEventListener('submit', (e) => { e.preventDefault(); void this.join(); });
+    this.els = {
+      code: byId('join-code', HTMLInputElement, root), msg: find(root, '.join-msg', HTMLElement), error: find(root, '.c-error', HTMLElement),
+      list: find(root, '.my-courses', HTMLElement),
+    };
+    find(root, 'form.join', HTMLFormElement).addEventListener('submit', (e) => { e.preventDefault(); void this.join(); });
   }
 
   private async join() {
-    const input = this.els.code as HTMLInputElement;
+    const input = this.els.code;
     const code = input.value.trim();
     const msg = this.els.msg;
     msg.className = 'join-msg';
@@ -65,7 +70,7 @@ export class StudentCourses {
       sec.dataset.courseId = String(c.id);
       sec.innerHTML = `<h2>${esc(c.name)}</h2><p class="hint">Instructor: ${esc(c.instructor ?? '')}</p><div class="assignments"><p class="status">Loading assignments…</p></div>`;
       list.append(sec);
-      void this.loadAssignments(c, sec.querySelector('.assignments') as HTMLElement);
+      void this.loadAssignments(c, find(sec, '.assignments', HTMLElement));
     }
   }
 
@@ -120,20 +125,20 @@ class AssignmentCard {
       </form>
       <div class="my-subs"></div>
       <div class="grade-box"></div>`;
-    const f = this.root.querySelector('form.submit-form') as HTMLFormElement;
+    const f = find(this.root, 'form.submit-form', HTMLFormElement);
     f.addEventListener('submit', (e) => { e.preventDefault(); void this.submit(); });
     f.addEventListener('change', () => this.updateSource());
     await Promise.all([this.loadRuns(), this.loadSubs()]);
   }
 
   private source(): 'run' | 'bench' {
-    return (this.root.querySelector(`input[name="src-${this.a.id}"]:checked`) as HTMLInputElement).value as 'run' | 'bench';
+    return find(this.root, `input[name="src-${this.a.id}"]:checked`, HTMLInputElement).value === 'bench' ? 'bench' : 'run';
   }
 
   private updateSource() {
     const src = this.source();
-    (this.root.querySelector('.run-pick') as HTMLElement).hidden = src !== 'run';
-    const bc = this.root.querySelector('.bench-ctrl') as HTMLElement;
+    find(this.root, '.run-pick', HTMLElement).hidden = src !== 'run';
+    const bc = find(this.root, '.bench-ctrl', HTMLElement);
     bc.hidden = src !== 'bench';
     if (src === 'bench') {
       const d = this.bench();
@@ -143,7 +148,7 @@ class AssignmentCard {
   }
 
   private async loadRuns() {
-    const sel = this.root.querySelector('select[name="run_id"]') as HTMLSelectElement;
+    const sel = find(this.root, 'select[name="run_id"]', HTMLSelectElement);
     try {
       const p = new URLSearchParams({ preset: this.spec.preset, sort: 'started_at', order: 'desc', limit: '50' });
       const r = await api<{ runs: RunSummary[] }>('GET', `/api/runs?${p}`);
@@ -163,17 +168,17 @@ class AssignmentCard {
     try {
       this.subs = (await api<{ submissions: Submission[] }>('GET', `/api/assignments/${this.a.id}/submissions`)).submissions;
     } catch (e) {
-      (this.root.querySelector('.my-subs') as HTMLElement).innerHTML = `<p class="form-error">Could not load your submissions: ${esc((e as Error).message)}</p>`;
+      find(this.root, '.my-subs', HTMLElement).innerHTML = `<p class="form-error">Could not load your submissions: ${esc((e as Error).message)}</p>`;
       return;
     }
     this.subs.sort((x, y) => y.attempt - x.attempt);
     const used = Math.max(this.subs.length, this.a.attempts_used ?? 0);   // attempts_used: the student view's count
     const lim = this.a.attempt_limit;
     const left = lim === null ? null : Math.max(0, lim - used);
-    (this.root.querySelector('.attempts') as HTMLElement).textContent = lim === null ? `${used} attempt${used === 1 ? '' : 's'} used, no limit` : `${left} of ${lim} attempts left`;
+    find(this.root, '.attempts', HTMLElement).textContent = lim === null ? `${used} attempt${used === 1 ? '' : 's'} used, no limit` : `${left} of ${lim} attempts left`;
     const past = this.a.deadline_ms !== null && Date.now() > this.a.deadline_ms;
-    (this.root.querySelector('.submit-form button[type=submit]') as HTMLButtonElement).disabled = left === 0 || past;
-    const box = this.root.querySelector('.my-subs') as HTMLElement;
+    find(this.root, '.submit-form button[type=submit]', HTMLButtonElement).disabled = left === 0 || past;
+    const box = find(this.root, '.my-subs', HTMLElement);
     box.replaceChildren();
     if (this.subs.length) {
       const t = el('table', { class: 'runs subs', 'aria-label': 'My submissions' });
@@ -199,18 +204,18 @@ class AssignmentCard {
   }
 
   private showGrade() {
-    const box = this.root.querySelector('.grade-box') as HTMLElement;
+    const box = find(this.root, '.grade-box', HTMLElement);
     const s = this.subs.find((x) => x.id === this.shown);
     box.replaceChildren(...(s ? [studentGrade(s)] : []));
   }
 
   private async submit() {
-    const err = this.root.querySelector('.submit-error') as HTMLElement;
-    const job = this.root.querySelector('.job') as HTMLElement;
+    const err = find(this.root, '.submit-error', HTMLElement);
+    const job = find(this.root, '.job', HTMLElement);
     err.textContent = '';
-    let body: any;
+    let body: { run_id: number } | { controller: ControllerSpec };
     if (this.source() === 'run') {
-      const v = (this.root.querySelector('select[name="run_id"]') as HTMLSelectElement).value;
+      const v = find(this.root, 'select[name="run_id"]', HTMLSelectElement).value;
       if (!v) { err.textContent = 'Choose one of your runs (or submit the lab bench\'s controller).'; return; }
       body = { run_id: Number(v) };
     } else {
@@ -219,7 +224,7 @@ class AssignmentCard {
       if (d.plant.preset !== this.spec.preset) { err.textContent = `The lab bench is set up for ${d.plant.preset}; this assignment is on ${this.spec.preset}. Choose ${this.spec.preset} on the lab bench first.`; return; }
       body = { controller: d.controller };
     }
-    const btn = this.root.querySelector('.submit-form button[type=submit]') as HTMLButtonElement;
+    const btn = find(this.root, '.submit-form button[type=submit]', HTMLButtonElement);
     btn.disabled = true;
     job.textContent = 'Submitting…';
     let r: { submission: Submission; job: Job };
@@ -242,12 +247,4 @@ class AssignmentCard {
     }
     await this.loadSubs();
   }
-}
-
-export function refText(r: any): string {
-  if (!r) return '';
-  const mm = (v: number) => `${fmt(v * 1e3, 4)} mm`;
-  if (r.type === 'constant') return `constant setpoint ${mm(r.value_m)}`;
-  if (r.type === 'steps') return `steps from ${mm(r.initial_m)}${Array.isArray(r.steps) ? ` (${r.steps.map((s: any) => `${fmt(s.time_s)} s → ${mm(s.value_m)}`).join(', ')})` : ''}`;
-  return `${r.type} reference${r.offset_m !== undefined ? ` about ${mm(r.offset_m)}` : ''}`;
 }

@@ -2,6 +2,7 @@
 // types both sides use, job polling, and the rendering of a grade — the instructor's full
 // breakdown per plant, the student's nominal breakdown with only a count for the hidden plants.
 import { api } from './api';
+import type { ControllerSpec, MetricsWindow, PlantSpec, Reference } from './experiment';
 import { el, esc, fmt, metricInfo, metricText } from './format';
 
 export interface Course {
@@ -11,8 +12,8 @@ export interface Course {
 export interface Criterion { metric: string; comparison: 'at_most' | 'at_least' | 'abs_at_most'; bound: number; points: number }
 export interface HiddenPlant { name?: string; seed: number; variations?: Record<string, number>; parameters?: Record<string, number> }
 export interface Spec {
-  name?: string; description?: string; preset: string; plant?: any; reference: any; duration_s: number; sample_time_s?: number;
-  metrics_window?: any; allowed_controller_types: string[]; max_contact_events?: number; rubric: Criterion[];
+  name?: string; description?: string; preset: string; plant?: Omit<PlantSpec, 'preset'>; reference: Reference; duration_s: number; sample_time_s?: number;
+  metrics_window?: MetricsWindow; allowed_controller_types: string[]; max_contact_events?: number; rubric: Criterion[];
   hidden_plants?: HiddenPlant[]; hidden_plant_count?: number;
 }
 export interface Assignment {
@@ -22,19 +23,19 @@ export interface Assignment {
 }
 export interface CriterionResult extends Criterion { value?: number | null; passed: boolean; points_earned: number; reason?: string }
 export interface PlantResult {
-  name: string; hidden: boolean; plant?: any; metrics?: Record<string, number | null>; contact_events?: number; ball_lost: boolean;
+  name: string; hidden: boolean; plant?: { seed?: number; varied?: Record<string, number>; parameters?: Record<string, number> }; metrics?: Record<string, number | null>; contact_events?: number; ball_lost: boolean;
   reasons: string[]; criteria: CriterionResult[]; points_earned: number; passed: boolean;
 }
 /** grading::to_json (instructors) and grading::student_view (students) share the totals. */
 export interface Grade {
-  software_version: string; assignment?: string; preset?: string; controller?: any; points_earned: number; max_points: number;
+  software_version: string; assignment?: string; preset?: string; controller?: ControllerSpec; points_earned: number; max_points: number;
   plants_passed?: number; plant_count?: number; plants?: PlantResult[];
   nominal?: Omit<PlantResult, 'name' | 'hidden'>;
   hidden_plants?: { count: number; passed: number; ball_lost: number; criteria: (Criterion & { passed_on: number })[]; summary: string };
 }
 export interface Submission {
   id: number; assignment_id: number; student_id: number; student: string; attempt: number; source: { run_id?: number; document?: boolean; controller?: boolean };
-  controller: any; submitted_at_ms: number; status: 'queued' | 'grading' | 'graded' | 'refused'; grade: Grade | null;
+  controller?: ControllerSpec; submitted_at_ms: number; status: 'queued' | 'grading' | 'graded' | 'refused'; grade: Grade | null;
   rubric_version: number; override: null | { points: number; comment: string; by: string; at_ms: number };
   final_points: number | null; max_points: number; software_version?: string; error?: any;
 }

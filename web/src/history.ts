@@ -1,10 +1,11 @@
 // History: the student's runs (server-side sort, filter, paging), a run's full trace, downloads, overlays.
-import uPlot from 'uplot';
+import type uPlot from 'uplot';
 import { api, type RunDetail, type RunSummary, type Trace } from './api';
-import { changeLabel } from './bench';
+import { changeLabel } from './describe';
+import { byId, find } from './dom';
 import { el, esc, fmt, INPUT_UNIT, metricText } from './format';
 import { metricsTable } from './metrics';
-import { PALETTE } from './plots';
+import { overlayRuns } from './overlay';
 import { TraceView } from './traceview';
 
 const COLS: { key: string; label: string; sort?: string; metric?: string; unit?: string }[] = [
@@ -32,7 +33,10 @@ export class History {
   private runs: RunSummary[] = [];
   private view: TraceView | null = null;
   private overlayPlots: uPlot[] = [];
-  private els: Record<string, HTMLElement> = {};
+  private readonly els: {
+    preset: HTMLSelectElement; outcome: HTMLSelectElement; ctrl: HTMLSelectElement; tbody: HTMLTableSectionElement; page: HTMLElement;
+    prev: HTMLButtonElement; next: HTMLButtonElement; overlay: HTMLButtonElement; detail: HTMLElement; error: HTMLElement;
+  };
 
   constructor(root: HTMLElement, presets: string[]) {
     this.root = root;
@@ -50,11 +54,14 @@ export class History {
       <div class="pager"><button type="button" id="h-prev">← Newer</button><span id="h-page" aria-live="polite"></span><button type="button" id="h-next">Older →</button></div>
       <div class="h-error form-error" role="alert"></div>
       <section class="run-detail" hidden aria-label="Run"></section>`;
-    const q = (s: string) => root.querySelector(s) as HTMLElement;
-    for (const [k, s] of Object.entries({ preset: '#h-preset', outcome: '#h-outcome', ctrl: '#h-ctrl', tbody: 'tbody', page: '#h-page',
-      prev: '#h-prev', next: '#h-next', overlay: '#h-overlay', detail: '.run-detail', error: '.h-error' })) this.els[k] = q(s);
-    for (const k of ['preset', 'outcome', 'ctrl']) this.els[k].addEventListener('change', () => { this.offset = 0; void this.load(); });
-    q('#h-refresh').addEventListener('click', () => void this.load());
+    this.els = {
+      preset: byId('h-preset', HTMLSelectElement, root), outcome: byId('h-outcome', HTMLSelectElement, root), ctrl: byId('h-ctrl', HTMLSelectElement, root),
+      tbody: find(root, 'tbody', HTMLTableSectionElement), page: byId('h-page', HTMLElement, root), prev: byId('h-prev', HTMLButtonElement, root),
+      next: byId('h-next', HTMLButtonElement, root), overlay: byId('h-overlay', HTMLButtonElement, root), detail: find(root, '.run-detail', HTMLElement),
+      error: find(root, '.h-error', HTMLElement),
+    };
+    for (const f of [this.els.preset, this.els.outcome, this.els.ctrl]) f.addEventListener('change', () => { this.offset = 0; void this.load(); });
+    byId('h-refresh', HTMLButtonElement, root).addEventListener('click', () => void this.load());
     this.els.prev.addEventListener('click', () => { this.offset = Math.max(0, this.offset - PAGE); void this.load(); });
     this.els.next.addEventListener('click', () => { this.offset += PAGE; void this.load(); });
     this.els.overlay.addEventListener('click', () => void this.overlay());
@@ -71,9 +78,9 @@ export class History {
 
   async load() {
     const p = new URLSearchParams({ sort: this.sort, order: this.order, limit: String(PAGE), offset: String(this.offset) });
-    const preset = (this.els.preset as HTMLSelectElement).value;
-    const outcome = (this.els.outcome as HTMLSelectElement).value;
-    const ctrl = (this.els.ctrl as HTMLSelectElement).value;
+    const preset = this.els.preset.value;
+    const outcome = this.els.outcome.value;
+    const ctrl = this.els.ctrl.value;
     if (preset) p.set('preset', preset);
     if (outcome) p.set('outcome', outcome);
     if (ctrl) p.set('controller_type', ctrl);
@@ -94,7 +101,7 @@ export class History {
 
   private renderTable() {
     this.root.querySelectorAll<HTMLElement>('th[data-key]').forEach((th) => {
-      const b = th.querySelector('button.sort') as HTMLButtonElement | null;
+      const b = th.querySelector<HTMLButtonElement>('button.sort');
       const active = b?.dataset.sort === this.sort;
       th.setAttribute('aria-sort', active ? (this.order === 'asc' ? 'ascending' : 'descending') : 'none');
       const a = th.querySelector('.arrow');
@@ -121,7 +128,7 @@ export class History {
         if (c.metric) text = metricText(c.metric, r.metrics?.[c.metric] ?? null);
         else if (c.key === 'started_at') text = new Date(r.started_at_ms).toLocaleString();
         else if (c.key === 'duration') text = fmt(r.samples_done * r.sample_time_s, 4);
-        else text = String((r as any)[c.key] ?? '');
+        else text = String(r[c.key as keyof RunSummary] ?? '');
         const td = el('td', { class: c.metric || c.key === 'duration' || c.key === 'id' ? 'num' : '' }, text);
         if (c.key === 'outcome') td.className = `outcome ${r.outcome}`;
         tr.append(td);
@@ -136,13 +143,13 @@ export class History {
     }
     const from = this.total ? this.offset + 1 : 0;
     this.els.page.textContent = `${from}–${this.offset + this.runs.length} of ${this.total}`;
-    (this.els.prev as HTMLButtonElement).disabled = this.offset === 0;
-    (this.els.next as HTMLButtonElement).disabled = this.offset + this.runs.length >= this.total;
+    this.els.prev.disabled = this.offset === 0;
+    this.els.next.disabled = this.offset + this.runs.length >= this.total;
     this.updateOverlayBtn();
   }
 
   private updateOverlayBtn() {
-    const b = this.els.overlay as HTMLButtonElement;
+    const b = this.els.overlay;
     b.disabled = this.selected.size < 2;
     b.textContent = `Overlay selected (${this.selected.size})`;
   }
@@ -179,18 +186,19 @@ export class History {
       <div class="plots" data-rows="${trace.rows}"></div>
       <div class="below"><section class="metrics"><h3>Metrics</h3></section><section class="changes-list"><h3>Live changes</h3><ol></ol>
         <details><summary>Experiment document</summary><pre></pre></details></section></div>`;
-    d.querySelector('.close')!.addEventListener('click', () => { this.clearDetail(); d.hidden = true; });
-    const plots = d.querySelector('.plots') as HTMLElement;
+    find(d, '.close', HTMLButtonElement).addEventListener('click', () => { this.clearDetail(); d.hidden = true; });
+    const plots = find(d, '.plots', HTMLElement);
     const ctl = run.document?.controller?.parameters ?? {};
-    this.view = new TraceView(plots, trace.columns, run.sample_time_s, trace.rows, unit, ctl.output_min, ctl.output_max);
+    const num = (v: unknown) => (typeof v === 'number' ? v : undefined);   // the expanded document has both limits
+    this.view = new TraceView(plots, trace.columns, run.sample_time_s, trace.rows, unit, num(ctl.output_min), num(ctl.output_max));
     this.view.load(trace.data, trace.rows);
     for (const c of run.changes ?? []) this.view.addMarker({ t: c.sample * run.sample_time_s, kind: 'changed', label: changeLabel(c.change) });
-    d.querySelector('.metrics')!.append(metricsTable(run.metrics ?? {}, unit));
-    const ol = d.querySelector('.changes-list ol')!;
+    find(d, '.metrics', HTMLElement).append(metricsTable(run.metrics ?? {}, unit));
+    const ol = find(d, '.changes-list ol', HTMLOListElement);
     if (!run.changes?.length) ol.append(el('li', {}, 'none'));
     for (const c of run.changes ?? []) ol.append(el('li', {}, `${fmt(c.sample * run.sample_time_s)} s (sample ${c.sample}): ${changeLabel(c.change)}`));
-    d.querySelector('pre')!.textContent = JSON.stringify(run.document, null, 2);
-    (d.querySelector('h2') as HTMLElement).focus();
+    find(d, 'pre', HTMLPreElement).textContent = JSON.stringify(run.document, null, 2);
+    find(d, 'h2', HTMLHeadingElement).focus();
   }
 
   async overlay() {
@@ -198,84 +206,4 @@ export class History {
     this.clearDetail();
     await overlayRuns(this.els.detail, ids, this.overlayPlots, () => this.clearDetail());
   }
-}
-
-/** Overlays runs `ids` in `d` (their gap, reference and command on one time axis); the plots are
- * pushed into `plots`; Close calls `onClose` and hides `d`. Also the course pages' overlay of a student's runs. */
-export async function overlayRuns(d: HTMLElement, ids: number[], plots: uPlot[], onClose: () => void) {
-  d.hidden = false;
-  d.innerHTML = `<p class="status">Loading runs ${ids.join(', ')}…</p>`;
-  let traces: Trace[], runs: RunDetail[];
-  try {
-    [traces, runs] = await Promise.all([
-      Promise.all(ids.map((id) => api<Trace>('GET', `/api/runs/${id}/trace.json`))),
-      Promise.all(ids.map((id) => api<RunDetail>('GET', `/api/runs/${id}`))),
-    ]);
-  } catch (e) {
-    d.innerHTML = `<p class="form-error">Could not load the runs: ${esc((e as Error).message)}</p>`;
-    return;
-  }
-  d.innerHTML = `<div class="detail-head"><h2 tabindex="-1">Overlay of runs ${ids.map((i) => `#${i}`).join(', ')}</h2><div class="downloads"><button type="button" class="close">Close</button></div></div>
-    <p class="hint">Same time axis from each run's start; dashed: references. Drag to zoom, double-click to reset.</p>
-    <div class="plots overlay" data-runs="${ids.join(',')}"></div>
-    <table class="overlay-legend"><thead><tr><th scope="col">run</th><th scope="col">rig</th><th scope="col">controller</th><th scope="col" class="num">RMS error (mm)</th><th scope="col" class="num">IAE (mm·s)</th><th scope="col" class="num">overshoot (%)</th></tr></thead><tbody></tbody></table>`;
-  d.querySelector('.close')!.addEventListener('click', () => { onClose(); d.hidden = true; });
-  const tb = d.querySelector('.overlay-legend tbody')!;
-  runs.forEach((r, i) => {
-    const tr = el('tr');
-    tr.innerHTML = `<td><span class="swatch"></span>#${r.id}</td><td>${esc(r.preset)}</td><td>${esc(r.controller_type)}</td>
-      <td class="num">${metricText('rmse_m', r.metrics?.rmse_m ?? null)}</td><td class="num">${metricText('iae', r.metrics?.iae ?? null)}</td><td class="num">${metricText('overshoot_pct', r.metrics?.overshoot_pct ?? null)}</td>`;
-    // through the CSSOM, not a style attribute: the page's Content-Security-Policy has no
-    // 'unsafe-inline' for styles (docs/security.md)
-    (tr.querySelector('.swatch') as HTMLElement).style.background = PALETTE[i % PALETTE.length];
-    tb.append(tr);
-  });
-  // a common time grid: the finest sample time, at most 200 000 points
-  const tsMin = Math.min(...runs.map((r) => r.sample_time_s));
-  const tEnd = Math.max(...traces.map((t, i) => t.rows * runs[i].sample_time_s));
-  const dt = Math.max(tsMin, tEnd / 200000);
-  const n = Math.max(1, Math.ceil(tEnd / dt));
-  const x = new Float64Array(n);
-  for (let k = 0; k < n; k++) x[k] = k * dt;
-  const sample = (t: Trace, ts: number, col: string): (number | null)[] => {
-    const src = t.data[col];
-    const out = new Array<number | null>(n);
-    for (let k = 0; k < n; k++) {
-      const j = Math.round(x[k] / ts);
-      out[k] = src && j < t.rows ? src[j] : null;
-    }
-    return out;
-  };
-  const plotsEl = d.querySelector('.plots') as HTMLElement;
-  const width = Math.max(300, plotsEl.clientWidth - 4);
-  const sync = uPlot.sync('overlay');
-  const mk = (title: string, unit: string, scale: number, series: { label: string; color: string; dash?: number[]; data: (number | null)[] }[]) => {
-    const fig = el('figure', { class: 'plot' });
-    fig.append(el('figcaption', {}, `${title} (${unit})`));
-    plotsEl.append(fig);
-    const fmtv = (v: number) => Number((v * scale).toPrecision(4)).toString();
-    const u = new uPlot({
-      width, height: 240,
-      cursor: { sync: { key: sync.key } },
-      scales: { x: { time: false } },
-      axes: [{ label: 'time (s)', labelSize: 18, size: 36, grid: { stroke: '#e4e7ec' } },
-        { label: unit, labelSize: 18, size: 56, values: (_u, s) => s.map(fmtv), grid: { stroke: '#e4e7ec' } }],
-      series: [{ label: 't (s)', value: (_u, v) => (v == null ? '—' : v.toFixed(3)) },
-        ...series.map((s) => ({ label: s.label, stroke: s.color, dash: s.dash, width: s.dash ? 1 : 1.5, points: { show: false }, value: (_u: uPlot, v: number | null) => (v == null ? '—' : fmtv(v)) }))],
-    }, [x, ...series.map((s) => s.data)] as uPlot.AlignedData, fig);
-    plots.push(u);
-  };
-  mk('Gap', 'mm', 1e3, runs.flatMap((r, i) => [
-    { label: `#${r.id} gap`, color: PALETTE[i % PALETTE.length], data: sample(traces[i], r.sample_time_s, 'gap_m') },
-    { label: `#${r.id} ref`, color: PALETTE[i % PALETTE.length], dash: [5, 4], data: sample(traces[i], r.sample_time_s, 'reference_m') },
-  ]));
-  const units = new Set(runs.map((r) => INPUT_UNIT[r.preset]));
-  mk('Command', units.size === 1 ? [...units][0] : 'input unit of each rig', 1, runs.map((r, i) => (
-    { label: `#${r.id} u`, color: PALETTE[i % PALETTE.length], data: sample(traces[i], r.sample_time_s, 'command') })));
-  window.__labOverlay = { runs: ids, points: n };
-  (d.querySelector('h2') as HTMLElement).focus();
-}
-
-declare global {
-  interface Window { __labOverlay?: { runs: number[]; points: number } }
 }

@@ -5,10 +5,11 @@
 import type uPlot from 'uplot';
 import { api, ApiError, type PresetsResponse, type RunSummary } from './api';
 import { AssignmentEditor } from './assignment-editor';
-import { refText } from './courses';
+import { refText } from './describe';
+import { byId, find } from './dom';
 import { el, esc, fmt, metricText, PRESET_LABEL } from './format';
 import { plural, pollJob, pointsText, teacherBreakdown, when, type Assignment, type Course, type Submission } from './grades';
-import { overlayRuns } from './history';
+import { overlayRuns } from './overlay';
 
 export class Instructor {
   private root: HTMLElement;
@@ -16,7 +17,9 @@ export class Instructor {
   private courses: Course[] = [];
   private course: Course | null = null;
   private assignments: Assignment[] = [];
-  private els: Record<string, HTMLElement> = {};
+  private readonly els: {
+    list: HTMLUListElement; name: HTMLInputElement; ncError: HTMLElement; error: HTMLElement; none: HTMLElement; detail: HTMLElement; panel: HTMLElement;
+  };
   private plots: uPlot[] = [];
   private pollTimer: number | undefined;
 
@@ -41,10 +44,12 @@ export class Instructor {
           <section class="panel" hidden aria-label="Details"></section>
         </div>
       </div>`;
-    const q = (s: string) => root.querySelector(s) as HTMLElement;
-    this.els = { list: q('.clist'), name: q('#new-course-name'), ncError: q('.nc-error'), error: q('.i-error'), none: q('.no-course'),
-      detail: q('.course-detail'), panel: q('.panel') };
-    q('form.new-course').addEventListener('submit', (e) => { e.preventDefault(); void this.createCourse(); });
+    this.els = {
+      list: find(root, '.clist', HTMLUListElement), name: byId('new-course-name', HTMLInputElement, root), ncError: find(root, '.nc-error', HTMLElement),
+      error: find(root, '.i-error', HTMLElement), none: find(root, '.no-course', HTMLElement), detail: find(root, '.course-detail', HTMLElement),
+      panel: find(root, '.panel', HTMLElement),
+    };
+    find(root, 'form.new-course', HTMLFormElement).addEventListener('submit', (e) => { e.preventDefault(); void this.createCourse(); });
   }
 
   async load() {
@@ -76,7 +81,7 @@ export class Instructor {
   }
 
   private async createCourse() {
-    const input = this.els.name as HTMLInputElement;
+    const input = this.els.name;
     const name = input.value.trim();
     this.els.ncError.textContent = '';
     if (!name) { this.els.ncError.textContent = 'Give the course a name.'; input.focus(); return; }
@@ -135,10 +140,10 @@ export class Instructor {
             <th scope="col" class="num">points</th><th scope="col"><span class="sr-only">actions</span></th></tr></thead><tbody></tbody></table>
         </section>
       </div>`;
-    d.querySelector('.rotate')!.addEventListener('click', () => void this.rotateCode());
-    d.querySelector('form.enrol')!.addEventListener('submit', (e) => { e.preventDefault(); void this.enrol(); });
-    d.querySelector('.new-assignment')!.addEventListener('click', () => this.edit(null));
-    const stb = d.querySelector('.stud tbody')!;
+    find(d, '.rotate', HTMLElement).addEventListener('click', () => void this.rotateCode());
+    find(d, 'form.enrol', HTMLElement).addEventListener('submit', (e) => { e.preventDefault(); void this.enrol(); });
+    find(d, '.new-assignment', HTMLElement).addEventListener('click', () => this.edit(null));
+    const stb = find(d, '.stud tbody', HTMLElement);
     if (!c.students?.length) stb.append(Object.assign(el('tr'), { innerHTML: '<td colspan="2" class="empty">No students yet: enrol them below or give them the join code.</td>' }));
     for (const s of c.students ?? []) {
       const tr = el('tr');
@@ -155,7 +160,7 @@ export class Instructor {
       tr.append(td);
       stb.append(tr);
     }
-    const atb = d.querySelector('.alist tbody')!;
+    const atb = find(d, '.alist tbody', HTMLElement);
     if (!this.assignments.length) atb.append(Object.assign(el('tr'), { innerHTML: '<td colspan="6" class="empty">No assignments yet.</td>' }));
     for (const a of this.assignments) {
       const s = a.spec ?? a.student_spec!;
@@ -165,7 +170,7 @@ export class Instructor {
       tr.innerHTML = `<td><b>${esc(a.title)}</b><br><span class="hint">rubric v${a.rubric_version} · ${s.rubric.length} criteri${s.rubric.length === 1 ? 'on' : 'a'} · ${plural(nh, 'hidden plant')}</span>${a.rig_required ? ' <span class="tag">rig required</span>' : ''}</td>
         <td>${esc(s.preset)}</td><td>${esc(a.deadline_ms ? when(a.deadline_ms) : 'none')}</td>
         <td class="num">${a.attempt_limit ?? '∞'}</td><td class="num">${fmt(a.max_points)}</td><td class="acts"></td>`;
-      const acts = tr.querySelector('.acts')!;
+      const acts = find(tr, '.acts', HTMLElement);
       const subs = el('button', { type: 'button', class: 'primary' }, 'Submissions');
       subs.setAttribute('aria-label', `Submissions of ${a.title}`);
       subs.addEventListener('click', () => void this.submissions(a));
@@ -178,7 +183,7 @@ export class Instructor {
       acts.append(subs, ed, del);
       atb.append(tr);
     }
-    if (closePanel) (d.querySelector('h2') as HTMLElement).focus();
+    if (closePanel) find(d, 'h2', HTMLElement).focus();
   }
 
   private async rotateCode() {
@@ -194,25 +199,25 @@ export class Instructor {
 
   private async enrol() {
     if (!this.course) return;
-    const ta = this.root.querySelector('#enrol-names') as HTMLTextAreaElement;
-    const msg = this.root.querySelector('.enrol-msg') as HTMLElement;
+    const ta = find(this.root, '#enrol-names', HTMLTextAreaElement);
+    const msg = find(this.root, '.enrol-msg', HTMLElement);
     const usernames = ta.value.split(/[\s,;]+/).map((s) => s.trim()).filter(Boolean);
     if (!usernames.length) { msg.textContent = 'Give at least one user name.'; ta.focus(); return; }
-    let r: { enrolled: unknown[]; unknown: string[]; not_students?: string[] };
+    let r: { enrolled: (string | { id: number; username?: string })[]; unknown: string[]; not_students?: string[] };
     try {
       r = await api('POST', `/api/courses/${this.course.id}/students`, { usernames });
     } catch (e) {
       msg.textContent = `Not enrolled: ${(e as Error).message}`;
       return;
     }
-    const names = (r.enrolled ?? []).map((x: any) => (typeof x === 'string' ? x : x.username ?? String(x.id)));
+    const names = (r.enrolled ?? []).map((x) => (typeof x === 'string' ? x : x.username ?? String(x.id)));
     await this.openCourse(this.course.id, false);
-    const m = this.root.querySelector('.enrol-msg') as HTMLElement;
+    const m = find(this.root, '.enrol-msg', HTMLElement);
     const notStudents = r.not_students ?? [];
     m.textContent = `${names.length ? `Enrolled: ${names.join(', ')}.` : ''}${r.unknown?.length ? ` No such user: ${r.unknown.join(', ')} (kept in the box).` : ''}`
       + `${notStudents.length ? ` Not students (instructors or admins are not enrolled): ${notStudents.join(', ')}.` : ''}`;
     m.className = `enrol-msg ${r.unknown?.length || notStudents.length ? 'bad' : 'ok'}`;
-    (this.root.querySelector('#enrol-names') as HTMLTextAreaElement).value = (r.unknown ?? []).join('\n');
+    find(this.root, '#enrol-names', HTMLTextAreaElement).value = (r.unknown ?? []).join('\n');
     void this.refreshCounts();
   }
 
@@ -292,10 +297,10 @@ export class Instructor {
         </tr></thead><tbody><tr><td colspan="10" class="empty">Loading…</td></tr></tbody></table></div>
         <div class="form-error subs-error" role="alert"></div>
       </div>`;
-    p.querySelector('.close')!.addEventListener('click', () => this.closePanel());
-    p.querySelector('.refresh')!.addEventListener('click', () => void this.loadSubs(a));
-    p.querySelector('.regrade')!.addEventListener('click', () => void this.regrade(a));
-    (p.querySelector('h3') as HTMLElement).focus();
+    find(p, '.close', HTMLElement).addEventListener('click', () => this.closePanel());
+    find(p, '.refresh', HTMLElement).addEventListener('click', () => void this.loadSubs(a));
+    find(p, '.regrade', HTMLElement).addEventListener('click', () => void this.regrade(a));
+    find(p, 'h3', HTMLElement).focus();
     await this.loadSubs(a);
   }
 
@@ -303,7 +308,7 @@ export class Instructor {
 
   private async loadSubs(a: Assignment) {
     const p = this.els.panel;
-    const err = p.querySelector('.subs-error') as HTMLElement | null;
+    const err = p.querySelector<HTMLElement>('.subs-error');
     if (!err) return;
     window.clearTimeout(this.pollTimer);
     let subs: Submission[];
@@ -315,7 +320,7 @@ export class Instructor {
     }
     if (p.dataset.assignmentId !== String(a.id) || p.hidden) return;
     err.textContent = '';
-    const tb = p.querySelector('table.subs tbody') as HTMLElement;
+    const tb = find(p, 'table.subs tbody', HTMLElement);
     tb.replaceChildren();
     if (!subs.length) tb.append(Object.assign(el('tr'), { innerHTML: '<td colspan="10" class="empty">No submissions yet.</td>' }));
     for (const s of subs) {
@@ -331,7 +336,7 @@ export class Instructor {
         <td class="st ${esc(s.status)}">${esc(s.status)}</td>
         <td class="num pts">${esc(pointsText(s.final_points, s.max_points))}${s.override ? ' <span class="tag" title="overridden">override</span>' : ''}</td>
         <td class="num">${plants}</td><td class="num">v${s.rubric_version}${s.rubric_version !== a.rubric_version ? ' <span class="tag warn" title="graded on an older rubric">old</span>' : ''}</td><td class="acts"></td>`;
-      const acts = tr.querySelector('.acts')!;
+      const acts = find(tr, '.acts', HTMLElement);
       const bd = el('button', { type: 'button' }, 'Breakdown');
       bd.setAttribute('aria-label', `Breakdown of ${s.student}'s attempt ${s.attempt}`);
       bd.setAttribute('aria-expanded', 'false');
@@ -360,7 +365,7 @@ export class Instructor {
         bd.setAttribute('aria-expanded', String(what === 'breakdown'));
         td.replaceChildren(what === 'breakdown' ? teacherBreakdown(s) : this.overrideForm(a, s));
         if (what === 'breakdown') void this.history(s.id, td);
-        if (what === 'override') (td.querySelector('input') as HTMLInputElement).focus();
+        if (what === 'override') find(td, 'input', HTMLInputElement).focus();
       };
       bd.addEventListener('click', () => toggle('breakdown'));
       ov.addEventListener('click', () => toggle('override'));
@@ -402,9 +407,9 @@ export class Instructor {
       <div class="form-error ov-error" role="alert"></div>`;
     f.addEventListener('submit', async (e) => {
       e.preventDefault();
-      const pIn = f.querySelector('input[name=points]') as HTMLInputElement;
-      const cIn = f.querySelector('input[name=comment]') as HTMLInputElement;
-      const err = f.querySelector('.ov-error') as HTMLElement;
+      const pIn = find(f, 'input[name=points]', HTMLInputElement);
+      const cIn = find(f, 'input[name=comment]', HTMLInputElement);
+      const err = find(f, '.ov-error', HTMLElement);
       const points = Number(pIn.value.trim());
       const comment = cIn.value.trim();
       if (pIn.value.trim() === '' || !Number.isFinite(points) || points < 0 || points > s.max_points) {
@@ -418,7 +423,7 @@ export class Instructor {
         return;
       }
       this.open.delete(`${s.id}:override`);
-      const note = this.els.panel.querySelector('.note') as HTMLElement;
+      const note = this.els.panel.querySelector<HTMLElement>('.note');
       await this.loadSubs(a);
       if (note) note.textContent = `${s.student}'s attempt ${s.attempt}: ${fmt(points)} points (override recorded).`;
     });
@@ -427,10 +432,10 @@ export class Instructor {
 
   private async regrade(a: Assignment) {
     const p = this.els.panel;
-    const row = p.querySelector('.job-row') as HTMLElement;
-    const bar = row.querySelector('progress') as HTMLProgressElement;
-    const txt = row.querySelector('.job') as HTMLElement;
-    const btn = p.querySelector('.regrade') as HTMLButtonElement;
+    const row = find(p, '.job-row', HTMLElement);
+    const bar = find(row, 'progress', HTMLProgressElement);
+    const txt = find(row, '.job', HTMLElement);
+    const btn = find(p, '.regrade', HTMLButtonElement);
     row.hidden = false;
     btn.disabled = true;
     txt.textContent = 'Starting the regrade…';
@@ -465,8 +470,8 @@ export class Instructor {
         <th scope="col" class="num">settling (s)</th></tr></thead><tbody><tr><td colspan="9" class="empty">Loading…</td></tr></tbody></table></div>
       <h4>Submissions in ${esc(course.name)}</h4><div class="st-subs"></div>
       <section class="run-detail" hidden aria-label="Overlay"></section></div>`;
-    p.querySelector('.close')!.addEventListener('click', () => this.closePanel());
-    (p.querySelector('h3') as HTMLElement).focus();
+    find(p, '.close', HTMLElement).addEventListener('click', () => this.closePanel());
+    find(p, 'h3', HTMLElement).focus();
     let runs: RunSummary[], subs: Submission[];
     try {
       [runs, subs] = await Promise.all([
@@ -474,13 +479,13 @@ export class Instructor {
         api<{ submissions: Submission[] }>('GET', `/api/courses/${course.id}/students/${st.id}/submissions`).then((r) => r.submissions),
       ]);
     } catch (e) {
-      p.querySelector('tbody')!.innerHTML = `<tr><td colspan="9" class="empty">Could not load: ${esc((e as Error).message)}</td></tr>`;
+      find(p, 'tbody', HTMLElement).innerHTML = `<tr><td colspan="9" class="empty">Could not load: ${esc((e as Error).message)}</td></tr>`;
       return;
     }
     const selected = new Set<number>();
-    const ob = p.querySelector('.overlay-btn') as HTMLButtonElement;
+    const ob = find(p, '.overlay-btn', HTMLButtonElement);
     const upd = () => { ob.disabled = selected.size < 2; ob.textContent = `Overlay selected (${selected.size})`; };
-    const tb = p.querySelector('tbody')!;
+    const tb = find(p, 'tbody', HTMLElement);
     tb.replaceChildren();
     if (!runs.length) tb.append(Object.assign(el('tr'), { innerHTML: '<td colspan="9" class="empty">No runs.</td>' }));
     for (const r of runs) {
@@ -497,13 +502,13 @@ export class Instructor {
       tb.append(tr);
     }
     upd();
-    const detail = p.querySelector('.run-detail') as HTMLElement;
+    const detail = find(p, '.run-detail', HTMLElement);
     ob.addEventListener('click', async () => {
       for (const u of this.plots) u.destroy();
       this.plots = [];
       await overlayRuns(detail, [...selected].sort((x, y) => x - y), this.plots, () => { for (const u of this.plots) u.destroy(); this.plots = []; });
     });
-    const box = p.querySelector('.st-subs') as HTMLElement;
+    const box = find(p, '.st-subs', HTMLElement);
     if (!subs.length) box.append(el('p', { class: 'hint' }, 'None.'));
     else {
       const byA = new Map(this.assignments.map((a) => [a.id, a.title]));

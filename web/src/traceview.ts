@@ -1,8 +1,10 @@
-// A run's trace in column buffers and its plots. Live runs append MLF1 frames and redraw at most
-// once per animation frame; the view follows the last `windowS` seconds, or holds still (paused
-// view or a zoom) while samples keep arriving. Stored runs are loaded whole.
+// A run's trace in column buffers and its plots. Live runs append the rows of MLF1 frames
+// (stream/frames.ts) and redraw at most once per animation frame; the view follows the last
+// `windowS` seconds, or holds still (paused view or a zoom) while samples keep arriving. Stored
+// runs are loaded whole.
 import type uPlot from 'uplot';
 import { TracePlot, plotDefs, type Marker, type PlotDef } from './plots';
+import type { StreamEvent } from './stream/messages';
 
 export interface LabStats {
   samplesReceived: number;
@@ -12,7 +14,7 @@ export interface LabStats {
   firstSample: number;
   redrawMs: number[];
   frameLog: [number, number][]; // [performance.now() at arrival, t_s of the frame's last sample]
-  events: any[];
+  events: StreamEvent[];
   state: string;
   runId: number | null;
 }
