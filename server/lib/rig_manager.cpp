@@ -1,8 +1,7 @@
 // RigManager: the physical rigs' threads, their sessions and their queues (see rig_manager.h).
 #include "maglev/server/rig_manager.h"
 
-#include "maglev/rig/rig_plant.h"
-#include "maglev/rig/serial_link.h"
+#include "maglev/rig/rig_device.h"
 #include "maglev/sim/simulated_rig.h"
 #include "thread_name.h"
 
@@ -23,27 +22,6 @@ using clock_type = std::chrono::steady_clock;
 
 namespace {
 
-// The rig's driver, keeping the link it talks over alive for as long as the session's loop
-// may use it (the rig thread may meanwhile replace a link that went away).
-class LinkedRigPlant final : public control::Plant {
- public:
-  LinkedRigPlant(std::shared_ptr<rig::SerialLink> link, const rig::RigHello& hello, const rig::RigConfig& config,
-                 double sample_time_s, const rig::RigPlantOptions& options)
-      : link_(std::move(link)), plant_(*link_, hello, config, sample_time_s, options) {}
-  std::span<const std::string> state_names() const override { return plant_.state_names(); }
-  int gap_index() const override { return plant_.gap_index(); }
-  double sample_time_s() const override { return plant_.sample_time_s(); }
-  control::Measurement start() override { return plant_.start(); }
-  double limit_command(double command, bool* limited) override { return plant_.limit_command(command, limited); }
-  control::Measurement apply(double command) override { return plant_.apply(command); }
-  std::span<const double> true_state() const override { return plant_.true_state(); }
-  rig::RigPlant& driver() { return plant_; }
-
- private:
-  std::shared_ptr<rig::SerialLink> link_;
-  rig::RigPlant plant_;
-};
-
 std::string firmware_text(const rig::RigHello& h) {
   return std::to_string(h.fw_major) + "." + std::to_string(h.fw_minor) + "." + std::to_string(h.fw_patch);
 }
@@ -60,17 +38,14 @@ struct RigManager::Rig {
   rig::RigConfig config;
   mutable std::mutex mutex;                 // everything below but the thread
   std::condition_variable wake;
-  std::shared_ptr<rig::SerialLink> link;    // the rig thread replaces it; sessions keep theirs
-  std::optional<rig::RigHello> hello;
-  std::string offline_reason = "not connected yet";
+  rig::RigDevice device;                    // the link and its lifecycle; driven by the rig thread only
   bool in_service = true;
   RigQueue queue;
   std::shared_ptr<LabSession> session;      // the live session on the rig, if any
-  LinkedRigPlant* plant = nullptr;          // its driver (owned by the session's LiveRun)
   std::thread thread;
 
-  Rig(rig::RigConfig c, double idle_s) : config(std::move(c)), queue(config.slot_s, idle_s) {}
-  bool online() const { return link && hello; }
+  Rig(rig::RigConfig c, double idle_s) : config(std::move(c)), device(config), queue(config.slot_s, idle_s) {}
+  bool online() const { return device.configured(); }
 };
 
 RigManager::RigManager(std::vector<rig::RigConfig> rigs, SessionManager& sessions, Store& store,
@@ -121,17 +96,18 @@ json RigManager::describe_locked(const Rig& r, const User& viewer) const {
   const auto now = clock_type::now();
   const bool staff = viewer.role != Role::student;
   const auto holder = r.queue.holder();
+  const auto hello = r.device.hello();
   std::string state = !r.in_service ? "out_of_service" : !r.online() ? "offline" : (r.session || holder) ? "busy" : "online";
   json j = {{"id", r.config.id},
             {"preset", r.config.preset},
             {"description", r.config.description},
             {"state", state},
-            {"reason", r.online() ? "" : r.offline_reason},
+            {"reason", r.online() ? "" : r.device.state_reason()},
             {"in_service", r.in_service},
-            {"firmware", r.hello ? json(firmware_text(*r.hello)) : json(nullptr)},
-            {"sample_time_s", r.hello ? json(r.hello->sample_period_s()) : json(nullptr)},
-            {"command_min", r.hello ? json(r.hello->command_min) : json(nullptr)},
-            {"command_max", r.hello ? json(r.hello->command_max) : json(nullptr)},
+            {"firmware", hello ? json(firmware_text(*hello)) : json(nullptr)},
+            {"sample_time_s", hello ? json(hello->sample_period_s()) : json(nullptr)},
+            {"command_min", hello ? json(hello->command_min) : json(nullptr)},
+            {"command_max", hello ? json(hello->command_max) : json(nullptr)},
             {"slot_s", r.config.slot_s},
             {"gating", r.config.gating},
             {"you_hold", holder && holder->user_id == viewer.id},
@@ -147,8 +123,8 @@ json RigManager::describe_locked(const Rig& r, const User& viewer) const {
     for (const auto& e : r.queue.waiting()) q.push_back(e.username);
     j["queue"] = q;
     j["device"] = r.config.device;
-    if (r.link) {
-      const auto c = r.link->counters();
+    if (const auto counters = r.device.link_counters()) {
+      const auto& c = *counters;
       j["link"] = {{"frames_ok", c.frames_ok},           {"crc_errors", c.crc_errors},
                    {"framing_errors", c.framing_errors}, {"version_errors", c.version_errors},
                    {"unknown_types", c.unknown_types},   {"bytes_discarded", c.bytes_discarded},
@@ -248,7 +224,7 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
   if (!holder || holder->user_id != user.id)
     throw DomainError(ErrorKind::conflict, "rig " + rig_id + ": you do not hold its slot (POST /api/rigs/" + rig_id +
                                 "/queue asks for it; position " + std::to_string(r.queue.position(user.id)) + ")");
-  if (!r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.offline_reason);
+  if (!r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.device.state_reason());
   if (r.session) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " already runs a session (" + r.session->id() + ")");
   if (r.config.gating) {
     config::ParseOptions popts = sim::parse_options();
@@ -264,23 +240,23 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
                                   "without contact events first: run it on the twin, then on the rig");
     if (r.session || !r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " became busy or offline; try again");
   }
-  auto link = r.link;
-  const auto hello = *r.hello;
+  const auto hello = r.device.hello();
+  if (!hello) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.device.state_reason());
   const auto cfg = r.config;
-  const double timeout_s = options_.rig_sample_timeout_periods * hello.sample_period_s();
-  auto made = std::make_shared<LinkedRigPlant*>(nullptr);   // the driver, once built (for the metrics)
+  const double timeout_s = options_.rig_sample_timeout_periods * hello->sample_period_s();
+  auto made = std::make_shared<rig::RigPlant*>(nullptr);   // the driver, once built (for the metrics)
   auto make_plant = [&](const config::Experiment& ex) -> std::unique_ptr<control::Plant> {
     if (ex.plant.preset != cfg.preset)
       throw config::ConfigError({{"plant.preset", ex.plant.preset, "rig " + cfg.id + " is a " + cfg.preset + " rig"}});
-    if (std::abs(ex.sample_time_s - hello.sample_period_s()) > 0.5e-6)
+    if (std::abs(ex.sample_time_s - hello->sample_period_s()) > 0.5e-6)
       throw config::ConfigError({{"sample_time_s", std::to_string(ex.sample_time_s),
-                                  "rig " + cfg.id + " samples every " + std::to_string(hello.sample_period_s()) +
+                                  "rig " + cfg.id + " samples every " + std::to_string(hello->sample_period_s()) +
                                       " s; the experiment must use that sample time"}});
     rig::RigPlantOptions o;
     o.missing_sample_timeout = std::chrono::duration_cast<clock_type::duration>(std::chrono::duration<double>(timeout_s));
     try {
-      auto p = std::make_unique<LinkedRigPlant>(link, hello, cfg, ex.sample_time_s, o);
-      *made = p.get();
+      auto p = r.device.activate(ex.sample_time_s, o);
+      *made = r.device.active_driver();
       return p;
     } catch (const control::ParameterError& e) {
       throw config::ConfigError({{"plant", ex.plant.preset, e.what()}});
@@ -288,7 +264,7 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
   };
   auto extra = [made]() -> json {
     if (!*made) return json::object();
-    const auto& d = (*made)->driver();
+    const auto& d = **made;
     const auto lat = d.latency_summary();
     return {{"rig_commands_clamped", d.saturations()},
             {"rig_samples_received", d.samples_received()},
@@ -296,9 +272,8 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
             {"rig_latency_p99_s", lat.p99_s}};
   };
   auto s = sessions_.create_external(user, document, false, rig_id, make_plant, extra,
-                                     {hello.command_min, hello.command_max});
+                                     {hello->command_min, hello->command_max});
   r.session = s;
-  r.plant = *made;
   r.queue.set_active(true, clock_type::now());
   lock.unlock();
   r.wake.notify_all();
@@ -319,84 +294,43 @@ void RigManager::rig_loop(Rig& r) {
       std::fprintf(stderr, "maglev-lab: rig %s: no real-time priority (%s); its thread runs with normal scheduling\n",
                    r.config.id.c_str(), std::strerror(e));
   }
-  auto last_message = clock_type::now();
   while (!stopping_) {
-    std::shared_ptr<rig::SerialLink> link;
     std::shared_ptr<LabSession> session;
     {
       std::lock_guard lock(r.mutex);
-      link = r.link;
       session = r.session;
       if (auto rel = r.queue.expire(clock_type::now())) release(r, *rel);
     }
-    if (!link) {
-      std::shared_ptr<rig::SerialLink> fresh;
-      std::optional<rig::RigHello> hello;
-      std::string why;
-      try {
-        fresh = std::make_shared<rig::SerialLink>(r.config.device, r.config.baud);
-        hello = rig::handshake(*fresh, std::chrono::seconds(1));
-        if (hello->preset != r.config.preset)
-          why = "the rig says it is a " + hello->preset + " rig; the rig file says " + r.config.preset;
-      } catch (const std::exception& e) {
-        why = e.what();
+    if (!r.device.configured()) {
+      const std::string before = r.device.state_reason();
+      if (const std::string why = r.device.configure(std::chrono::seconds(1)); why.empty()) {
+        std::fprintf(stderr, "maglev-lab: rig %s online on %s (firmware %s)\n", r.config.id.c_str(),
+                     r.config.device.c_str(), firmware_text(*r.device.hello()).c_str());
+      } else {
+        if (before != why) std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), why.c_str());
+        sleep_for(std::chrono::milliseconds(1000));
       }
-      {
-        std::lock_guard lock(r.mutex);
-        if (why.empty()) {
-          r.link = fresh;
-          r.hello = hello;
-          r.offline_reason.clear();
-          last_message = clock_type::now();
-          std::fprintf(stderr, "maglev-lab: rig %s online on %s (firmware %s)\n", r.config.id.c_str(),
-                       r.config.device.c_str(), firmware_text(*hello).c_str());
-        } else {
-          if (r.offline_reason != why)
-            std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), why.c_str());
-          r.offline_reason = why;
-        }
-      }
-      if (!why.empty()) sleep_for(std::chrono::milliseconds(1000));
       continue;
     }
     if (session) {
       run_session(r, session);
-      last_message = clock_type::now();
       continue;
     }
     // Idle: the rig's heartbeats say it is there.
-    auto w = link->wait_message(std::chrono::milliseconds(50));
-    const auto now = clock_type::now();
-    std::string lost;
-    if (w.status == rig::WaitStatus::message) last_message = now;
-    else if (w.status == rig::WaitStatus::disconnected) lost = link->disconnect_reason();
-    else if (now - last_message > std::chrono::seconds(1)) lost = "no heartbeat from the rig for 1 s";
-    if (!lost.empty()) {
-      std::lock_guard lock(r.mutex);
-      if (!r.session) {
-        std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), lost.c_str());
-        r.offline_reason = lost;
-        r.link.reset();
-        r.hello.reset();
-      }
-    }
+    if (const std::string lost = r.device.watch(std::chrono::milliseconds(50)); !lost.empty())
+      std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), lost.c_str());
   }
 }
 
 void RigManager::run_session(Rig& r, const std::shared_ptr<LabSession>& s) {
-  auto link = [&] {
-    std::lock_guard lock(r.mutex);
-    return r.link;
-  }();
   // Wait for the session to start (or to end unstarted), watching the link meanwhile.
   for (;;) {
     const auto st = s->state();
     if (st == SessionState::running) break;
     if (st != SessionState::created || stopping_ || !sessions_.idle_external(*s)) break;
-    auto w = link->wait_message(std::chrono::milliseconds(20));
-    if (w.status == rig::WaitStatus::disconnected) {
+    if (!r.device.wait_connected(std::chrono::milliseconds(20))) {
       sessions_.fault_external(*s, "rig " + r.config.id + " disconnected before the run started: " +
-                                       link->disconnect_reason());
+                                       r.device.link_lost_reason());
       break;
     }
   }
@@ -413,29 +347,12 @@ void RigManager::run_session(Rig& r, const std::shared_ptr<LabSession>& s) {
   }
   // Whatever ended it: the rig goes safe.
   std::lock_guard lock(r.mutex);
-  if (r.plant) r.plant->driver().safe();
-  else if (link->connected()) {
-    rig_message m{};
-    m.type = RIG_MSG_SAFE;
-    m.u.safe.reason = RIG_FAULT_SAFE_REQUESTED;
-    try {
-      link->send(m);
-    } catch (const std::exception&) {
-      // the link is gone: the rig's own watchdog zeroes the output
-    }
-  }
-  r.plant = nullptr;
+  const std::string lost = r.device.deactivate();
   r.session.reset();
   r.queue.set_active(false, clock_type::now());
   // The browser gone (no viewer for rig_viewer_timeout_s): its holder has left, the slot goes on.
   if (s->end_reason().rfind("no viewer", 0) == 0) r.queue.leave(s->owner_id(), clock_type::now());
-  if (!link->connected()) {
-    r.offline_reason = link->disconnect_reason();
-    std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), r.offline_reason.c_str());
-    r.link.reset();
-    r.hello.reset();
-  }
-  link->clear_queue();
+  if (!lost.empty()) std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), lost.c_str());
 }
 
 }  // namespace maglev::server
