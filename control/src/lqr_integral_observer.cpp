@@ -58,11 +58,9 @@ LqrIntegralObserverController::LqrIntegralObserverController(const NominalModel&
   for (int k = 0; k < n_; ++k) xeq_gf_(k) = eq.x(order[static_cast<size_t>(k)]);
 
   const Eigen::Index na = n_ + 1;
-  Matrix Aa = Matrix::Zero(na, na);
-  Aa.topLeftCorner(n_, n_) = lin.A;
-  Aa.block(n_, 0, 1, n_) = -lin.C;
-  Matrix Ba = Matrix::Zero(na, 1);
-  Ba.topRows(n_) = lin.B;
+  const IntegralAugmented aug = with_integral(lin);
+  const Matrix& Aa = aug.A;
+  const Matrix& Ba = aug.B;
 
   if (p.K) {
     if (p.K->rows() != 1 || p.K->cols() != na)

@@ -48,4 +48,13 @@ void StateSpace::validate() const {
   }
 }
 
+IntegralAugmented with_integral(const StateSpace& s) {
+  const auto n = s.A.rows();
+  IntegralAugmented a{Matrix::Zero(n + 1, n + 1), Matrix::Zero(n + 1, s.B.cols())};
+  a.A.topLeftCorner(n, n) = s.A;
+  a.A.block(n, 0, 1, n) = -s.C.row(0);
+  a.B.topRows(n) = s.B;
+  return a;
+}
+
 }  // namespace maglev::control

@@ -145,16 +145,9 @@ void require_preset(const ControllerType& t, const ctl::NominalModel& model, con
 ctl::Matrix placed_gain(const ctl::NominalModel& model, double gap, bool integral, const ctl::ComplexVector& poles) {
   const ctl::Equilibrium eq = model.equilibrium(gap);
   const ctl::StateSpace sys = ctl::to_gap_first(model.linearize(eq.x, eq.u).sys, ctl::gap_first_order(model));
-  ctl::Matrix A = sys.A, B = sys.B;
-  if (integral) {
-    const auto n = sys.A.rows();
-    A = ctl::Matrix::Zero(n + 1, n + 1);
-    A.topLeftCorner(n, n) = sys.A;
-    A.block(n, 0, 1, n) = -sys.C.row(0);
-    B = ctl::Matrix::Zero(n + 1, sys.B.cols());
-    B.topRows(n) = sys.B;
-  }
-  return ctl::place(A, B, poles).K;
+  if (!integral) return ctl::place(sys.A, sys.B, poles).K;
+  const ctl::IntegralAugmented aug = ctl::with_integral(sys);
+  return ctl::place(aug.A, aug.B, poles).K;
 }
 
 // The gain of a designed law: K given ("gains"), poles given ("place"), else Q and R ("lqr").

@@ -30,16 +30,6 @@ json system_json(const ctl::StateSpace& s) {
   return {{"A", to_json(s.A)}, {"B", to_json(s.B)}, {"C", to_json(s.C)}, {"D", to_json(s.D)}};
 }
 
-// Augments (A, B, C) with the integral of the first output's error: x_i' = r − C x.
-void augment(const ctl::StateSpace& s, ctl::Matrix& Aa, ctl::Matrix& Ba) {
-  const auto n = s.A.rows();
-  Aa = ctl::Matrix::Zero(n + 1, n + 1);
-  Aa.topLeftCorner(n, n) = s.A;
-  Aa.block(n, 0, 1, n) = -s.C.row(0);
-  Ba = ctl::Matrix::Zero(n + 1, s.B.cols());
-  Ba.topRows(n) = s.B;
-}
-
 // The system to design for: a preset's linearization at the operating point (gap-first states),
 // or a system given as {A, B, C, D}. Adds "preset" and "operating_point" to out for a preset.
 struct DesignSystem {
@@ -239,7 +229,11 @@ json run_one_design(const json& design, const std::string& path, const DesignSys
       else integral = v->get<bool>();
     }
   ctl::Matrix A = ds.sys.A, B = ds.sys.B;
-  if (integral) augment(ds.sys, A, B);
+  if (integral) {
+    auto aug = ctl::with_integral(ds.sys);
+    A = std::move(aug.A);
+    B = std::move(aug.B);
+  }
   res["integral_action"] = integral;
   DesignCase c{d, ds, A, B, Ts, res, issues, issues.size()};
   try {

@@ -22,4 +22,13 @@ struct StateSpace {
   void validate() const;
 };
 
+// (A, B) augmented with the integral of the first output's error, x_i' = r − C₀ x, as the last
+// state: the coordinates of the integral laws' designs (LQR + integral, pole placement with
+// integral, `maglev-lab design` with "integral": true).
+struct IntegralAugmented {
+  Matrix A;   // (n+1) × (n+1)
+  Matrix B;   // (n+1) × inputs
+};
+IntegralAugmented with_integral(const StateSpace& s);
+
 }  // namespace maglev::control
