@@ -27,7 +27,6 @@ namespace {
 // writer's own delay a crash still loses at most the last second (the crash test shows it).
 constexpr auto kFlushInterval = std::chrono::milliseconds(500);
 // A write is tried this often in all before its data is given up (and its session faulted).
-constexpr int kWriteAttempts = 3;
 // Changes asked of a rig session that its thread has not applied yet.
 constexpr std::size_t kMaxPendingChanges = 16;
 
@@ -145,12 +144,12 @@ json LabSession::status() {
 // ---------------------------------------------------------------- manager
 
 SessionManager::SessionManager(Store& store, const ServerOptions& options, ServerMetrics& metrics)
-    : store_(store), options_(options), metrics_(metrics), budget_(options.max_live_trace_bytes) {
+    : store_(store), options_(options), metrics_(metrics), budget_(options.max_live_trace_bytes),
+      writer_(store, metrics, options.writer_nice) {
   init_crypto();
   const size_t n = static_cast<size_t>(std::max(1, options_.scheduler_threads));
   shards_.resize(n);
   for (size_t i = 0; i < n; ++i) shard_mutex_.push_back(std::make_unique<std::mutex>());
-  writer_ = std::thread([this] { writer_loop(); });
   for (size_t i = 0; i < n; ++i) schedulers_.emplace_back([this, i] { scheduler_loop(i); });
 }
 
@@ -175,13 +174,7 @@ void SessionManager::shutdown() {
     }
     finish(*s, SessionState::stopped, "server shut down");
   }
-  drain_store();
-  {
-    std::lock_guard lock(queue_mutex_);
-    writer_stop_ = true;
-  }
-  queue_cv_.notify_all();
-  writer_.join();
+  writer_.stop();   // writes everything queued first
 }
 
 std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json& document, bool start_now) {
@@ -227,7 +220,7 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
   const std::int64_t trace_bytes = samples * (columns * 8 + 1);
   const std::string document_text = config::safe_dump(ex.document);
   const std::int64_t store_bytes = static_cast<std::int64_t>(document_text.size()) + samples * columns * 8;
-  if (const auto backlog = queue_bytes_.load(); backlog > options_.store_queue_high_water_bytes)
+  if (const auto backlog = writer_.backlog_bytes(); backlog > options_.store_queue_high_water_bytes)
     throw DomainError(ErrorKind::unavailable, "the storage writer is " + bytes_text(backlog) + " behind (store_queue_high_water_bytes = " +
                                 bytes_text(options_.store_queue_high_water_bytes) +
                                 "); new sessions wait until it catches up",
@@ -399,12 +392,12 @@ void SessionManager::record_change(LabSession& s, PreparedChange&& change, long 
   json recorded = change.recorded;
   s.run_->install_change(std::move(change));
   RunChange rc{sample, unix_ms(), recorded};
-  StoreJob job;
-  job.kind = StoreJob::Kind::change;
+  StoreWriter::Job job;
+  job.kind = StoreWriter::Job::Kind::change;
   job.run_id = s.run_id_;
   job.bytes = 256;
   job.run = [run_id = s.run_id_, rc](Store& st) { st.add_change(run_id, rc); };
-  enqueue(std::move(job));
+  writer_.enqueue(std::move(job));
   add_event(s, {{"event", "changed"}, {"sample", sample}, {"change", recorded}});
 }
 
@@ -632,19 +625,22 @@ void SessionManager::flush(LabSession& s) {
     auto chunk = std::make_shared<TraceChunk>(trace_chunk(s.run_->loop().trace(), s.flushed_to_, to - s.flushed_to_));
     const auto run_id = s.run_id_;
     const auto late = s.late_ticks_;
-    StoreJob job;
-    job.kind = StoreJob::Kind::chunk;
+    StoreWriter::Job job;
+    job.kind = StoreWriter::Job::Kind::chunk;
     job.run_id = run_id;
     job.bytes = chunk->data.size();
     job.first_sample = s.flushed_to_;
-    job.session = s.self_;   // so that a chunk that cannot be stored ends the session
+    // A chunk that cannot be stored ends the session at its first sample.
+    job.on_lost = [session = s.self_](const std::string& error, std::int64_t first_sample) {
+      if (auto live = session.lock()) storage_lost(*live, error, first_sample);
+    };
     job.run = [run_id, chunk, to, late](Store& st) {
       st.append_trace_chunk(run_id, *chunk);
       st.update_progress(run_id, to, late);
     };
     s.flushed_bytes_ += static_cast<std::int64_t>(chunk->data.size());
     s.flushed_to_ = to;
-    enqueue(std::move(job));
+    writer_.enqueue(std::move(job));
   }
 }
 
@@ -669,12 +665,12 @@ void SessionManager::finish(LabSession& s, SessionState state, const std::string
   // A run whose trace lost a chunk says how much of it is stored: the samples before that chunk.
   const long stored = s.storage_fault_.empty() ? s.published_ : std::min(s.published_, s.storage_fault_sample_);
   RunFinish f{to_string(state), reason, metrics, stored, s.late_ticks_, unix_ms()};
-  StoreJob job;
-  job.kind = StoreJob::Kind::finish;
+  StoreWriter::Job job;
+  job.kind = StoreWriter::Job::Kind::finish;
   job.run_id = s.run_id_;
   job.bytes = 1024;
   job.run = [run_id = s.run_id_, f](Store& st) { st.finish_run(run_id, f); };
-  enqueue(std::move(job));
+  writer_.enqueue(std::move(job));
   add_event(s, {{"event", "stopped"},
                 {"sample", s.published_},
                 {"outcome", to_string(state)},
@@ -805,114 +801,16 @@ void SessionManager::fault_external(LabSession& s, const std::string& reason) {
 
 // ---------------------------------------------------------------- storage writer
 
-void SessionManager::enqueue(StoreJob job) {
-  {
-    std::lock_guard lock(queue_mutex_);
-    queue_bytes_ += static_cast<std::int64_t>(job.bytes);
-    metrics_.store_queue_bytes = queue_bytes_.load();
-    queue_.push_back(std::move(job));
-    ++metrics_.store_queue;
-  }
-  queue_cv_.notify_one();
-}
+void SessionManager::drain_store() { writer_.drain(); }
 
-void SessionManager::drain_store() {
-  std::unique_lock lock(queue_mutex_);
-  drained_cv_.wait(lock, [&] { return queue_.empty() && !writer_busy_; });
-}
-
-// A job that failed kKWriteAttempts times: its data is lost to the store. A trace chunk's loss
-// ends its session as a fault (a trace with a hole is never written); the run's later chunks
-// are skipped, its finish still written.
-void SessionManager::job_failed(StoreJob& job, const std::string& error) {
-  ++metrics_.store_errors;
-  std::fprintf(stderr, "maglev-lab: storage error, given up after %d tries (run %lld): %s\n", job.attempts,
-               static_cast<long long>(job.run_id), config::excerpt(error, 400).c_str());
-  if (job.kind != StoreJob::Kind::chunk) return;
-  {
-    std::lock_guard lock(queue_mutex_);
-    broken_runs_.insert(job.run_id);
-  }
-  if (auto s = job.session.lock()) {
-    std::lock_guard lock(s->mutex_);
-    if (s->storage_fault_.empty()) {
-      s->storage_fault_ = "storage: the trace from sample " + std::to_string(job.first_sample) +
-                          " could not be stored (" + config::excerpt(error, 200) + "); the run ends here";
-      s->storage_fault_sample_ = static_cast<long>(job.first_sample);
-    }
-  }
-}
-
-void SessionManager::writer_loop() {
-  name_this_thread("mlab-writer");
-  // The writer has half a second of slack (flushes are half a second apart, a crash may lose
-  // at most a second), the loops and the network threads have a millisecond: writer_nice > 0
-  // makes it yield to them on a busy machine, at the price of falling behind sooner when other
-  // programs load it (docs/server.md).
-  if (options_.writer_nice > 0) setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), options_.writer_nice);
-  // Everything queued goes to the store in one transaction (Store::write_batch): a round of
-  // flushes of 500 sessions is one commit, not a thousand.
-  constexpr size_t kMaxBatch = 1024;
-  std::vector<StoreJob> batch;
-  std::vector<Store::WriteJob> calls;
-  std::vector<std::string> errors;
-  std::unique_lock lock(queue_mutex_);
-  for (;;) {
-    queue_cv_.wait(lock, [&] { return writer_stop_ || !queue_.empty(); });
-    if (queue_.empty() && writer_stop_) return;
-    batch.clear();
-    std::int64_t batch_bytes = 0;
-    while (!queue_.empty() && batch.size() < kMaxBatch) {
-      StoreJob job = std::move(queue_.front());
-      queue_.pop_front();
-      --metrics_.store_queue;
-      batch_bytes += static_cast<std::int64_t>(job.bytes);
-      // Later chunks and progress of a run that lost a chunk would fail the continuity check:
-      // they are dropped (the session has been ended as a fault); its changes and finish stay.
-      if ((job.kind == StoreJob::Kind::chunk || job.kind == StoreJob::Kind::progress) && broken_runs_.count(job.run_id))
-        continue;
-      batch.push_back(std::move(job));
-    }
-    writer_busy_ = true;
-    lock.unlock();
-    calls.clear();
-    for (auto& j : batch) calls.push_back(j.run);
-    errors.assign(batch.size(), std::string());
-    try {
-      store_.write_batch(calls, [&](size_t i, const std::exception& e) { errors[i] = e.what(); });
-    } catch (const std::exception& e) {
-      for (auto& err : errors) err = e.what();
-    }
-    // Failed jobs go back to the front of the queue, in their order (chunk n before n + 1), to be
-    // tried again after a short pause; those that failed every try are given up.
-    std::vector<StoreJob> retry;
-    bool any_failed = false;
-    for (size_t i = 0; i < batch.size(); ++i) {
-      if (errors[i].empty()) continue;
-      any_failed = true;
-      ++batch[i].attempts;
-      if (batch[i].attempts < kWriteAttempts) {
-        ++metrics_.store_retries;
-        retry.push_back(std::move(batch[i]));
-      } else {
-        job_failed(batch[i], errors[i]);
-      }
-    }
-    if (any_failed) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    batch.clear();   // the jobs' chunks are freed here, not under the queue's lock
-    calls.clear();
-    lock.lock();
-    std::int64_t retry_bytes = 0;
-    for (auto it = retry.rbegin(); it != retry.rend(); ++it) {
-      retry_bytes += static_cast<std::int64_t>(it->bytes);
-      queue_.push_front(std::move(*it));
-      ++metrics_.store_queue;
-    }
-    queue_bytes_ -= batch_bytes - retry_bytes;
-    metrics_.store_queue_bytes = queue_bytes_.load();
-    writer_busy_ = false;
-    if (queue_.empty()) drained_cv_.notify_all();
-  }
+// The writer gave up a chunk of the session's trace: the session ends as a fault at the next
+// step, and the run records only the samples before the chunk.
+void SessionManager::storage_lost(LabSession& s, const std::string& error, std::int64_t first_sample) {
+  std::lock_guard lock(s.mutex_);
+  if (!s.storage_fault_.empty()) return;
+  s.storage_fault_ = "storage: the trace from sample " + std::to_string(first_sample) + " could not be stored (" +
+                     config::excerpt(error, 200) + "); the run ends here";
+  s.storage_fault_sample_ = static_cast<long>(first_sample);
 }
 
 }  // namespace maglev::server

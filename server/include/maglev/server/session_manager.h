@@ -40,6 +40,7 @@
 #include "maglev/server/options.h"
 #include "maglev/server/server_metrics.h"
 #include "maglev/server/store.h"
+#include "maglev/server/store_writer.h"
 
 #include <atomic>
 #include <chrono>
@@ -230,27 +231,12 @@ class SessionManager {
   const TraceBudget& trace_budget() const { return budget_; }
 
  private:
-  // One write for the writer thread: the run it belongs to, what it is (a trace chunk that
-  // cannot be stored ends its session; later chunks of that run are then skipped), its bytes
-  // (the backlog's measure) and the tries so far.
-  struct StoreJob {
-    enum class Kind { chunk, progress, change, finish, other };
-    Kind kind = Kind::other;
-    std::int64_t run_id = 0;
-    std::function<void(Store&)> run;
-    std::size_t bytes = 0;
-    int attempts = 0;
-    std::weak_ptr<LabSession> session;
-    std::int64_t first_sample = 0;   // a chunk's
-  };
-
   std::shared_ptr<LabSession> admit(const User& owner, std::shared_ptr<LabSession> s, bool start,
                                     const std::string& rig);
   void scheduler_loop(size_t index);
   void watch_external(LabSession& s, std::chrono::steady_clock::time_point now);
-  void writer_loop();
-  void enqueue(StoreJob job);
-  void job_failed(StoreJob& job, const std::string& error);
+  // The writer gave up a chunk of the session's trace (StoreWriter::Job::on_lost).
+  static void storage_lost(LabSession& s, const std::string& error, std::int64_t first_sample);
   // With s.mutex_ held:
   void advance(LabSession& s, std::chrono::steady_clock::time_point now);
   void send_frame(LabSession& s, std::chrono::steady_clock::time_point now);
@@ -268,6 +254,7 @@ class SessionManager {
   ServerOptions options_;
   ServerMetrics& metrics_;
   TraceBudget budget_;
+  StoreWriter writer_;   // the store's writes, off the loops (store_writer.h)
   std::mutex sessions_mutex_;
   std::map<std::string, std::shared_ptr<LabSession>> sessions_;
   std::vector<std::vector<std::shared_ptr<LabSession>>> shards_;   // per scheduler thread
@@ -276,14 +263,6 @@ class SessionManager {
   std::vector<std::thread> schedulers_;
   std::atomic<bool> stopping_{false};
 
-  std::mutex queue_mutex_;
-  std::condition_variable queue_cv_, drained_cv_;
-  std::deque<StoreJob> queue_;
-  std::atomic<std::int64_t> queue_bytes_{0};
-  std::set<std::int64_t> broken_runs_;   // runs whose trace lost a chunk: their later chunks are skipped
-  bool writer_busy_ = false;
-  bool writer_stop_ = false;
-  std::thread writer_;
 };
 
 }  // namespace maglev::server
