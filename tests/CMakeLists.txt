@@ -30,6 +30,8 @@ gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60)
 file(GLOB SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*.cpp)
 add_executable(server_tests ${SERVER_TEST_SOURCES})
 target_link_libraries(server_tests PRIVATE maglev_server maglev_test_paths GTest::gtest_main maglev_warnings)
+# White-box tests of the store (store_test.cpp, sqlite_helper_test.cpp) read the server's private headers.
+target_include_directories(server_tests PRIVATE ${PROJECT_SOURCE_DIR}/server/lib)
 add_dependencies(server_tests maglev-lab)
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")
 

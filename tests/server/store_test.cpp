@@ -5,7 +5,8 @@
 #include "test_paths.h"
 #include "maglev/server/store.h"
 
-#include "../../server/lib/sqlite.h"  // white box: list_runs_sql and raw connections
+#include "sqlite.h"        // white box (server/lib): raw connections
+#include "sqlite_store.h"  // and list_runs_sql
 
 #include <gtest/gtest.h>
 
