@@ -9,23 +9,18 @@ namespace maglev::server {
 
 using nlohmann::json;
 
-LiveRun::LiveRun(const json& document, const config::ParseOptions& options)
-    : experiment_(config::parse_experiment(document, options)) {
-  plant_ = sim::make_simulated_rig(experiment_);
+LiveRun::LiveRun(config::Experiment experiment, std::unique_ptr<control::Plant> plant)
+    : experiment_(std::move(experiment)), plant_(std::move(plant)) {
   loop_ = std::make_unique<control::Loop>(*plant_, *experiment_.controller, *experiment_.reference,
                                           experiment_.duration_s);
   reference_json_ = accepted_reference_ = experiment_.document.at("reference");
   controller_json_ = accepted_controller_ = experiment_.document.at("controller");
 }
 
-LiveRun::LiveRun(const json& document, const config::ParseOptions& options,
-                 const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant)
-    : experiment_(config::parse_experiment(document, options)) {
-  plant_ = make_plant(experiment_);
-  loop_ = std::make_unique<control::Loop>(*plant_, *experiment_.controller, *experiment_.reference,
-                                          experiment_.duration_s);
-  reference_json_ = accepted_reference_ = experiment_.document.at("reference");
-  controller_json_ = accepted_controller_ = experiment_.document.at("controller");
+std::unique_ptr<LiveRun> LiveRun::on_twin(const json& document, const config::ParseOptions& options) {
+  config::Experiment ex = config::parse_experiment(document, options);
+  auto plant = sim::make_simulated_rig(ex);
+  return std::make_unique<LiveRun>(std::move(ex), std::move(plant));
 }
 
 json LiveRun::apply_change(const json& change) {
@@ -106,7 +101,7 @@ void LiveRun::install_change(PreparedChange&& change) {
 std::unique_ptr<LiveRun> replay_run(const json& document, const std::vector<RunChange>& changes, long samples) {
   config::ParseOptions options = sim::parse_options();
   options.max_duration_s = 1e9;   // a stored run is replayed whatever today's session limit
-  auto run = std::make_unique<LiveRun>(document, options);
+  auto run = LiveRun::on_twin(document, options);
   size_t next = 0;
   auto& loop = run->loop();
   loop.start();   // as a session starts it: before any change of sample 0

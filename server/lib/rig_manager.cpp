@@ -2,7 +2,6 @@
 #include "maglev/server/rig_manager.h"
 
 #include "maglev/rig/rig_device.h"
-#include "maglev/sim/simulated_rig.h"
 #include "thread_name.h"
 
 #include <cmath>
@@ -215,8 +214,8 @@ bool RigManager::passed_gating(const User& user, const json& expanded, const std
   return false;
 }
 
-std::shared_ptr<LabSession> RigManager::create_session(const User& user, const std::string& rig_id, const json& document,
-                                                       bool start) {
+std::shared_ptr<LabSession> RigManager::create_session(const User& user, const std::string& rig_id,
+                                                       config::Experiment experiment, bool start) {
   Rig& r = find(rig_id);
   std::unique_lock lock(r.mutex);
   if (!r.in_service) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is out of service");
@@ -226,53 +225,50 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
                                 "/queue asks for it; position " + std::to_string(r.queue.position(user.id)) + ")");
   if (!r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.device.state_reason());
   if (r.session) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " already runs a session (" + r.session->id() + ")");
+  // What the rig is and runs at: its preset (the rig file's) and its sample period (its HELLO's).
+  const auto hello = r.device.hello();
+  if (!hello) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.device.state_reason());
+  if (experiment.plant.preset != r.config.preset)
+    throw config::ConfigError({{"plant.preset", experiment.plant.preset, "rig " + rig_id + " is a " + r.config.preset + " rig"}});
+  if (std::abs(experiment.sample_time_s - hello->sample_period_s()) > 0.5e-6)
+    throw config::ConfigError({{"sample_time_s", std::to_string(experiment.sample_time_s),
+                                "rig " + rig_id + " samples every " + std::to_string(hello->sample_period_s()) +
+                                    " s; the experiment must use that sample time"}});
   if (r.config.gating) {
-    config::ParseOptions popts = sim::parse_options();
-    popts.max_duration_s = options_.max_session_s;
-    const auto ex = config::parse_experiment(document, popts);   // throws ConfigError
-    if (ex.plant.preset != r.config.preset)
-      throw config::ConfigError({{"plant.preset", ex.plant.preset, "rig " + rig_id + " is a " + r.config.preset + " rig"}});
     lock.unlock();   // the store's reads take a while; the slot cannot move to someone else meanwhile but by leave/end
-    const bool ok = passed_gating(user, ex.document, ex.plant.preset);
+    const bool ok = passed_gating(user, experiment.document, experiment.plant.preset);
     lock.lock();
     if (!ok)
       throw DomainError(ErrorKind::forbidden, "rig " + rig_id + " needs a completed run of this same experiment on the simulated twin "
                                   "without contact events first: run it on the twin, then on the rig");
     if (r.session || !r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " became busy or offline; try again");
   }
-  const auto hello = r.device.hello();
-  if (!hello) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.device.state_reason());
-  const auto cfg = r.config;
-  const double timeout_s = options_.rig_sample_timeout_periods * hello->sample_period_s();
-  auto made = std::make_shared<rig::RigPlant*>(nullptr);   // the driver, once built (for the metrics)
-  auto make_plant = [&](const config::Experiment& ex) -> std::unique_ptr<control::Plant> {
-    if (ex.plant.preset != cfg.preset)
-      throw config::ConfigError({{"plant.preset", ex.plant.preset, "rig " + cfg.id + " is a " + cfg.preset + " rig"}});
-    if (std::abs(ex.sample_time_s - hello->sample_period_s()) > 0.5e-6)
-      throw config::ConfigError({{"sample_time_s", std::to_string(ex.sample_time_s),
-                                  "rig " + cfg.id + " samples every " + std::to_string(hello->sample_period_s()) +
-                                      " s; the experiment must use that sample time"}});
-    rig::RigPlantOptions o;
-    o.missing_sample_timeout = std::chrono::duration_cast<clock_type::duration>(std::chrono::duration<double>(timeout_s));
-    try {
-      auto p = r.device.activate(ex.sample_time_s, o);
-      *made = r.device.active_driver();
-      return p;
-    } catch (const control::ParameterError& e) {
-      throw config::ConfigError({{"plant", ex.plant.preset, e.what()}});
-    }
-  };
-  auto extra = [made]() -> json {
-    if (!*made) return json::object();
-    const auto& d = **made;
-    const auto lat = d.latency_summary();
-    return {{"rig_commands_clamped", d.saturations()},
-            {"rig_samples_received", d.samples_received()},
+  rig::RigPlantOptions o;
+  o.missing_sample_timeout = std::chrono::duration_cast<clock_type::duration>(
+      std::chrono::duration<double>(options_.rig_sample_timeout_periods * hello->sample_period_s()));
+  SessionManager::ExternalPlant external;
+  try {
+    external.plant = r.device.activate(experiment.sample_time_s, o);
+  } catch (const control::ParameterError& e) {
+    throw config::ConfigError({{"plant", experiment.plant.preset, e.what()}});
+  }
+  rig::RigPlant* driver = r.device.active_driver();
+  external.rig_id = rig_id;
+  external.command_range = {hello->command_min, hello->command_max};
+  external.extra_metrics = [driver]() -> json {
+    const auto lat = driver->latency_summary();
+    return {{"rig_commands_clamped", driver->saturations()},
+            {"rig_samples_received", driver->samples_received()},
             {"rig_latency_p50_s", lat.p50_s},
             {"rig_latency_p99_s", lat.p99_s}};
   };
-  auto s = sessions_.create_external(user, document, false, rig_id, make_plant, extra,
-                                     {hello->command_min, hello->command_max});
+  std::shared_ptr<LabSession> s;
+  try {
+    s = sessions_.create_external(user, std::move(experiment), std::move(external), false);
+  } catch (...) {
+    r.device.forget_run();   // not admitted: the unstarted plant is gone with it
+    throw;
+  }
   r.session = s;
   r.queue.set_active(true, clock_type::now());
   lock.unlock();

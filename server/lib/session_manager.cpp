@@ -177,30 +177,33 @@ void SessionManager::shutdown() {
   writer_.stop();   // writes everything queued first
 }
 
-std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json& document, bool start_now) {
+config::ParseOptions SessionManager::session_parse_options() const {
   config::ParseOptions popts = sim::parse_options();
   popts.max_duration_s = options_.max_session_s;
-  auto run = std::make_unique<LiveRun>(document, popts);   // throws ConfigError; reserves nothing
+  return popts;
+}
+
+std::shared_ptr<LabSession> SessionManager::create(const User& owner, const json& document, bool start_now) {
+  return create(owner, config::parse_experiment(document, session_parse_options()), start_now);
+}
+
+std::shared_ptr<LabSession> SessionManager::create(const User& owner, config::Experiment experiment, bool start_now) {
+  auto plant = sim::make_simulated_rig(experiment);
+  const std::string rig = "sim:" + experiment.plant.preset;
   auto s = std::shared_ptr<LabSession>(new LabSession());
-  s->run_ = std::move(run);
-  const std::string rig = "sim:" + s->run_->experiment().plant.preset;
+  s->run_ = std::make_unique<LiveRun>(std::move(experiment), std::move(plant));   // reserves nothing
   return admit(owner, std::move(s), start_now, rig);
 }
 
-std::shared_ptr<LabSession> SessionManager::create_external(
-    const User& owner, const json& document, bool start_now, const std::string& rig_id,
-    const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant,
-    std::function<json()> extra_metrics, std::pair<double, double> rig_range) {
-  config::ParseOptions popts = sim::parse_options();
-  popts.max_duration_s = options_.max_session_s;
-  auto run = std::make_unique<LiveRun>(document, popts, make_plant);   // throws ConfigError
+std::shared_ptr<LabSession> SessionManager::create_external(const User& owner, config::Experiment experiment,
+                                                            ExternalPlant external, bool start_now) {
   auto s = std::shared_ptr<LabSession>(new LabSession());
-  s->run_ = std::move(run);
+  s->run_ = std::make_unique<LiveRun>(std::move(experiment), std::move(external.plant));
   s->external_ = true;
-  s->rig_id_ = rig_id;
-  s->rig_range_ = rig_range;
-  s->extra_metrics_ = std::move(extra_metrics);
-  return admit(owner, std::move(s), start_now, rig_id);
+  s->rig_id_ = external.rig_id;
+  s->rig_range_ = external.command_range;
+  s->extra_metrics_ = std::move(external.extra_metrics);
+  return admit(owner, std::move(s), start_now, external.rig_id);
 }
 
 std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared_ptr<LabSession> s, bool start_now,

@@ -3,6 +3,7 @@
 // is a WebSocket upgrade that the network layer answers (App::authorize_stream).
 #include "lab.h"
 
+#include "maglev/config/experiment.h"
 #include "maglev/server/rig_manager.h"
 
 namespace maglev::server {
@@ -35,13 +36,13 @@ SessionRequest read_session_request(const Request& req) {
 Answer create_session(Lab& lab, Call& call) {
   const User& u = call.need_user();
   const SessionRequest r = read_session_request(call.req);
-  std::shared_ptr<LabSession> s;
-  if (r.rig.empty() || r.rig.rfind("sim:", 0) == 0) {
-    s = lab.sessions.create(u, r.document, r.start);
-  } else {
-    if (!lab.rigs) throw HttpError{http::status::not_found, "body.rig = " + echoed(r.rig) + ": this server has no physical rig"};
-    s = lab.rigs->create_session(u, r.rig, r.document, r.start);
-  }
+  const bool twin = r.rig.empty() || r.rig.rfind("sim:", 0) == 0;
+  if (!twin && !lab.rigs)
+    throw HttpError{http::status::not_found, "body.rig = " + echoed(r.rig) + ": this server has no physical rig"};
+  // Parsed once, here; the session is built from the parsed experiment (throws ConfigError: 400).
+  config::Experiment experiment = config::parse_experiment(r.document, lab.sessions.session_parse_options());
+  const std::shared_ptr<LabSession> s = twin ? lab.sessions.create(u, std::move(experiment), r.start)
+                                             : lab.rigs->create_session(u, r.rig, std::move(experiment), r.start);
   auto res = reply(call, s->status(), http::status::created);
   res.set(http::field::location, "/api/sessions/" + s->id());
   return res;

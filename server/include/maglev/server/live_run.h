@@ -9,7 +9,6 @@
 #include "maglev/sim/simulated_rig.h"
 #include "maglev/server/store.h"
 
-#include <functional>
 #include <memory>
 #include <vector>
 
@@ -25,14 +24,13 @@ struct PreparedChange {
 
 class LiveRun {
  public:
-  // Parses the document (throws config::ConfigError) and builds the simulated rig and the loop.
-  // Nothing is reserved or started: the session reserves the trace once it is admitted
-  // (loop().reserve()), and the first step starts the loop.
-  LiveRun(const nlohmann::json& document, const config::ParseOptions& options);
-  // The same on another plant (a physical rig's driver), built from the parsed experiment by
-  // make_plant. Whoever owns the plant's device calls loop().start().
-  LiveRun(const nlohmann::json& document, const config::ParseOptions& options,
-          const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant);
+  // The run of a parsed experiment on a plant made by whoever owns it (sim::make_simulated_rig
+  // for the twin, the rig's RigDevice for a physical rig). Nothing is reserved or started: the
+  // session reserves the trace once it is admitted (loop().reserve()), and the first step (or
+  // the rig's thread) starts the loop.
+  LiveRun(config::Experiment experiment, std::unique_ptr<control::Plant> plant);
+  // Parses the document (throws config::ConfigError) and runs it on its simulated rig.
+  static std::unique_ptr<LiveRun> on_twin(const nlohmann::json& document, const config::ParseOptions& options);
 
   const config::Experiment& experiment() const { return experiment_; }
   control::Loop& loop() { return *loop_; }

@@ -53,11 +53,12 @@ class RigManager {
   nlohmann::json end_slot(const User& instructor, const std::string& rig_id);
   nlohmann::json set_in_service(const User& instructor, const std::string& rig_id, bool in_service);
 
-  // A real-time session of `document` on the rig: the caller must hold the rig's slot (and
-  // pass its gating); the rig must be online, in service and free. Throws DomainError or
-  // config::ConfigError (for the document, or a sample time the rig does not run at).
-  std::shared_ptr<LabSession> create_session(const User& user, const std::string& rig_id,
-                                             const nlohmann::json& document, bool start);
+  // A real-time session of a parsed experiment on the rig: the caller must hold the rig's slot
+  // (and pass its gating); the rig must be online, in service and free, its preset and sample
+  // period the experiment's. Throws DomainError, or config::ConfigError naming the field (the
+  // preset, the sample time) the rig does not run.
+  std::shared_ptr<LabSession> create_session(const User& user, const std::string& rig_id, config::Experiment experiment,
+                                             bool start);
 
   // Ends every rig's session (stopped, "server shut down"), sends SAFE, stops the threads.
   void shutdown();

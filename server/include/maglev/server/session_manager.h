@@ -179,21 +179,30 @@ class SessionManager {
   SessionManager(const SessionManager&) = delete;
   SessionManager& operator=(const SessionManager&) = delete;
 
-  // Parses the document (throws config::ConfigError), checks the limits (throws DomainError:
-  // too_large past max_samples_per_run or the user's storage quota, busy past a count or the
-  // live trace budget, unavailable while the writer's backlog is above its high-water mark), stores the run
-  // (outcome running), reserves its trace and returns the session, created (not started)
-  // unless start is true.
+  // A session of a parsed experiment on its simulated rig: checks the limits (throws
+  // DomainError: too_large past max_samples_per_run or the user's storage quota, busy past a
+  // count or the live trace budget, unavailable while the writer's backlog is above its
+  // high-water mark), stores the run (outcome running, rig "sim:<preset>"), reserves its trace
+  // and returns the session, created (not started) unless start is true.
+  std::shared_ptr<LabSession> create(const User& owner, config::Experiment experiment, bool start);
+  // The same from a document, parsed with session_parse_options() (throws config::ConfigError).
   std::shared_ptr<LabSession> create(const User& owner, const nlohmann::json& document, bool start);
-  // The same on a physical rig (rig_manager.h): make_plant builds the rig's driver from the
-  // parsed experiment (and may throw config::ConfigError or DomainError); the run is stored
-  // with rig = rig_id, and the viewers' hello gives rig_range as the command range. The
-  // scheduler does not step it: the rig's thread calls start_external() once the session is
-  // running and then step_external() until it returns false.
-  std::shared_ptr<LabSession> create_external(
-      const User& owner, const nlohmann::json& document, bool start, const std::string& rig_id,
-      const std::function<std::unique_ptr<control::Plant>(const config::Experiment&)>& make_plant,
-      std::function<nlohmann::json()> extra_metrics, std::pair<double, double> rig_range);
+  // How the sessions' documents are read: the simulated rig's extra plant parameters, and
+  // max_session_s as the longest duration.
+  config::ParseOptions session_parse_options() const;
+
+  // A session on a physical rig (rig_manager.h), on the plant its RigDevice made for the parsed
+  // experiment: the run is stored with rig = rig_id, and the viewers' hello gives rig_range as
+  // the command range. The scheduler does not step it: the rig's thread calls start_external()
+  // once the session is running and then step_external() until it returns false.
+  struct ExternalPlant {
+    std::unique_ptr<control::Plant> plant;
+    std::string rig_id;
+    std::pair<double, double> command_range;
+    std::function<nlohmann::json()> extra_metrics;   // the rig's counters, merged into the run's metrics
+  };
+  std::shared_ptr<LabSession> create_external(const User& owner, config::Experiment experiment, ExternalPlant external,
+                                              bool start);
   // The rig's thread: takes the first measurement (the rig's sample 0). Returns false (the
   // session has ended, with outcome fault and the reason when the rig failed).
   bool start_external(LabSession& s);

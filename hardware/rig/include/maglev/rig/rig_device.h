@@ -61,6 +61,10 @@ class RigDevice {
   // The active run's driver (its counters and latency), or null.
   RigPlant* active_driver() const { return active_; }
 
+  // The run's plant was destroyed before its run started (its session was not admitted): the
+  // device is inactive again. Nothing is sent: an unstarted plant drives nothing.
+  void forget_run() { active_ = nullptr; }
+
   // Ends the run (if any) safe: SAFE through its plant, or a SAFE message. Best effort: a link
   // that is gone cannot carry it (the firmware's watchdog then zeroes the output). A link lost
   // meanwhile makes the device unconfigured; returns its reason, or "".
