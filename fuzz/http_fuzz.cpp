@@ -35,7 +35,7 @@ using maglev_fuzz::check;
 
 namespace {
 
-struct Lab {
+struct FuzzLab {
   ServerOptions options;
   ServerMetrics metrics;
   std::unique_ptr<Store> store;
@@ -47,7 +47,7 @@ struct Lab {
   };
   std::vector<Known> tokens;
 
-  Lab() {
+  FuzzLab() {
     const char* migrations = std::getenv("MAGLEV_MIGRATIONS");
     options.migrations = migrations ? migrations : "migrations";
     options.password_cost = "minimal";
@@ -114,15 +114,15 @@ struct Lab {
   }
 };
 
-Lab& lab() {
-  static Lab* l = new Lab();   // never destroyed: libFuzzer exits without running destructors
+FuzzLab& lab() {
+  static FuzzLab* l = new FuzzLab();   // never destroyed: libFuzzer exits without running destructors
   return *l;
 }
 
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  Lab& L = lab();
+  FuzzLab& L = lab();
   http::request_parser<http::string_body> parser;
   parser.eager(true);
   parser.header_limit(static_cast<std::uint32_t>(L.options.max_header_bytes));
