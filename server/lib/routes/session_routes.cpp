@@ -78,24 +78,12 @@ Answer stream(Lab& lab, Call& call) {
   throw HttpError{http::status::upgrade_required, "this endpoint is a WebSocket: send an Upgrade request"};
 }
 
-Answer start(Lab& lab, Call& call) {
+// start, pause and resume: a control action without a body, answered with the new status.
+template <void (SessionManager::*action)(LabSession&)>
+Answer control(Lab& lab, Call& call) {
   auto s = controlled_session(lab, call);
   no_body(call);
-  lab.sessions.start(*s);
-  return reply(call, s->status());
-}
-
-Answer pause(Lab& lab, Call& call) {
-  auto s = controlled_session(lab, call);
-  no_body(call);
-  lab.sessions.pause(*s);
-  return reply(call, s->status());
-}
-
-Answer resume(Lab& lab, Call& call) {
-  auto s = controlled_session(lab, call);
-  no_body(call);
-  lab.sessions.resume(*s);
+  (lab.sessions.*action)(*s);
   return reply(call, s->status());
 }
 
@@ -118,9 +106,9 @@ std::vector<Route> session_routes() {
       {v::post, "/api/sessions", "create a real-time session from an experiment document", create_session},
       {v::get, "/api/sessions", "the caller's live sessions", list_sessions},
       {v::get, "/api/sessions/{id}", "a session's state", get_session},
-      {v::post, "/api/sessions/{id}/start", "start a created session", start},
-      {v::post, "/api/sessions/{id}/pause", "pause a running session", pause},
-      {v::post, "/api/sessions/{id}/resume", "resume a paused session", resume},
+      {v::post, "/api/sessions/{id}/start", "start a created session", control<&SessionManager::start>},
+      {v::post, "/api/sessions/{id}/pause", "pause a running session", control<&SessionManager::pause>},
+      {v::post, "/api/sessions/{id}/resume", "resume a paused session", control<&SessionManager::resume>},
       {v::post, "/api/sessions/{id}/stop", "stop a session", stop},
       {v::post, "/api/sessions/{id}/changes", "change the reference or the controller's parameters live", change},
       {v::get, "/api/sessions/{id}/stream", "WebSocket stream of samples and events", stream},

@@ -20,11 +20,15 @@ maglev::rig::RigConfig config_for(const std::string& device, const std::string& 
   return c;
 }
 
-TEST(RigDevice, ConfigureWatchActivateDeactivate) {
+maglev::rig::EmulatorOptions emulator_options() {
   maglev::rig::EmulatorOptions eo;
   eo.preset = "cauca-lowcost";
   eo.rig_id = "cauca-1";
-  maglev::rig::Emulator emu(eo);
+  return eo;
+}
+
+TEST(RigDevice, ConfigureWatchActivateDeactivate) {
+  maglev::rig::Emulator emu(emulator_options());
   emu.start();
   RigDevice device(config_for(emu.pty_path()));
   EXPECT_FALSE(device.configured());
@@ -57,10 +61,7 @@ TEST(RigDevice, ConfigureWatchActivateDeactivate) {
 }
 
 TEST(RigDevice, RefusesARigOfAnotherPreset) {
-  maglev::rig::EmulatorOptions eo;
-  eo.preset = "cauca-lowcost";
-  eo.rig_id = "cauca-1";
-  maglev::rig::Emulator emu(eo);
+  maglev::rig::Emulator emu(emulator_options());
   emu.start();
   RigDevice wrong(config_for(emu.pty_path(), "ecp-730"));
   const std::string why = wrong.configure(std::chrono::seconds(2));
@@ -70,10 +71,7 @@ TEST(RigDevice, RefusesARigOfAnotherPreset) {
 }
 
 TEST(RigDevice, ARigThatGoesAwayUnconfiguresTheDeviceWithTheReason) {
-  maglev::rig::EmulatorOptions eo;
-  eo.preset = "cauca-lowcost";
-  eo.rig_id = "cauca-1";
-  auto emu = std::make_unique<maglev::rig::Emulator>(eo);
+  auto emu = std::make_unique<maglev::rig::Emulator>(emulator_options());
   emu->start();
   RigDevice device(config_for(emu->pty_path()));
   ASSERT_EQ(device.configure(std::chrono::seconds(2)), "");
