@@ -167,7 +167,8 @@ LtiTool& App::lti() { return *lti_; }
 
 void App::add_security_headers(Response& res) const {
   const auto policy = std::atomic_load(&security_policy_);
-  res.set("Content-Security-Policy", policy->header);
+  // A page that needs its own policy (the deep linking answer, which posts to the LMS) sets it.
+  if (res.find("Content-Security-Policy") == res.end()) res.set("Content-Security-Policy", policy->header);
   res.set("Referrer-Policy", "same-origin");
   res.set("X-Content-Type-Options", "nosniff");
   if (policy->deny_frames) res.set("X-Frame-Options", "DENY");
@@ -299,7 +300,7 @@ void App::check_cross_site(const Call& call) const {
   // cookie where SameSite does not stop it (another host of the same site); it cannot send
   // Content-Type: application/json without a CORS preflight, which this server never grants.
   const bool has_body = !req.body().empty();
-  if (req.method() == http::verb::post || has_body) {
+  if ((req.method() == http::verb::post || has_body) && !(call.route && call.route->form_post)) {
     const auto it = req.find(http::field::content_type);
     const std::string type = it == req.end() ? "" : media_type(it->value());
     if (type != "application/json")

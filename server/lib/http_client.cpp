@@ -1,6 +1,8 @@
 // Outgoing HTTP(S) (http_client.h).
 #include "maglev/server/http_client.h"
 
+#include "maglev/config/json_text.h"
+
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -233,6 +235,17 @@ std::string form_encode(const std::vector<std::pair<std::string, std::string>>& 
     put(v);
   }
   return out;
+}
+
+}  // namespace maglev::server
+
+namespace maglev::server {
+
+std::string body_excerpt(const std::string& body, std::size_t max) {
+  const auto first = body.find_first_not_of(" \t\r\n");
+  if (first == std::string::npos) return "(no text)";
+  const auto last = body.find_last_not_of(" \t\r\n");
+  return config::excerpt(body.substr(first, last - first + 1), max);
 }
 
 }  // namespace maglev::server

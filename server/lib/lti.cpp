@@ -4,6 +4,7 @@
 #include "maglev/config/json_text.h"
 #include "maglev/server/auth.h"
 #include "maglev/server/course_store.h"
+#include "routes/course_common.h"
 
 #include <sodium.h>
 
@@ -168,6 +169,8 @@ LtiLaunch check_launch_claims(const json& c, const LtiPlatform& platform, const 
                      lti_claim::deep_linking + ")");
     l.deep_linking_settings = dl;
   }
+  if (c.contains(lti_claim::custom) && c[lti_claim::custom].is_object() && c[lti_claim::custom].size() <= 100)
+    l.custom = c[lti_claim::custom];
   if (c.contains(lti_claim::context)) {
     const json& ctx = c[lti_claim::context];
     if (!ctx.is_object() || !ctx.contains("id") || !ctx["id"].is_string() || ctx["id"].get_ref<const std::string&>().empty())
@@ -417,7 +420,7 @@ std::string LtiTool::access_token(const LtiPlatform& p, const std::vector<std::s
     throw LtiError("the LMS's token endpoint could not be reached: " + std::string(e.what()));
   }
   if (res.status != 200)
-    throw LtiError("the LMS's token endpoint answered " + std::to_string(res.status) + ": " + config::excerpt(res.body, 200));
+    throw LtiError("the LMS's token endpoint answered " + std::to_string(res.status) + ": " + body_excerpt(res.body, 200));
   json j;
   try {
     j = config::parse_json_text(res.body);
@@ -497,7 +500,7 @@ LtiTool::RosterSync LtiTool::sync_roster(std::int64_t course_id, std::int64_t no
       throw LtiError("the LMS's roster could not be fetched: " + std::string(e.what()));
     }
     if (res.status != 200)
-      throw LtiError("the LMS's roster answered " + std::to_string(res.status) + ": " + config::excerpt(res.body, 200));
+      throw LtiError("the LMS's roster answered " + std::to_string(res.status) + ": " + body_excerpt(res.body, 200));
     json page;
     try {
       page = config::parse_json_text(res.body);
@@ -563,7 +566,7 @@ LtiSignIn LtiTool::provision(const LtiLaunch& l, std::int64_t now_ms) {
     const std::string title = !l.context_title.empty() ? l.context_title
                               : !l.context_label.empty() ? l.context_label
                                                          : "LMS course " + config::excerpt(l.context_id, 60);
-    const std::int64_t course = courses.create_course(title, out.user_id, [] { return new_token().substr(0, 8); }, now_ms);
+    const std::int64_t course = courses.create_course(title, out.user_id, new_join_code, now_ms);
     ctx = LtiContext{l.platform_id, l.context_id, l.deployment_id, course, l.context_title, l.context_label, {}, {}};
   }
   ctx->deployment_id = l.deployment_id;

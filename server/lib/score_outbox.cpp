@@ -43,7 +43,7 @@ std::string iso_ms(std::int64_t ms) {
   return out;
 }
 
-std::string tag_of(std::int64_t assignment_id) { return "maglev-assignment-" + std::to_string(assignment_id); }
+std::string tag_of(std::int64_t assignment_id) { return lti_tag(assignment_id); }
 
 // url with /scores inserted before its query (AGS §3.4: the score endpoint is the line item's).
 std::string scores_url(const std::string& lineitem) {
@@ -58,7 +58,7 @@ std::string with_query(const std::string& url, const std::string& query) {
 // Throws a Delivery for anything but 2xx.
 void check(const IncomingResponse& r, const std::string& what) {
   if (r.status >= 200 && r.status < 300) return;
-  const std::string text = what + " answered " + std::to_string(r.status) + ": " + config::excerpt(r.body, 200);
+  const std::string text = what + " answered " + std::to_string(r.status) + ": " + body_excerpt(r.body, 200);
   if (r.status == 401) throw Delivery{Delivery::Kind::expired_token, text};
   if (r.status == 429 || r.status >= 500) {
     int after = 0;

@@ -318,6 +318,65 @@ class SqliteLtiStore final : public LtiStore {
     });
   }
 
+  void save_deep_link(const LtiDeepLink& d) override {
+    guarded("save_deep_link", [&] {
+      writer_.lock()->run(
+          "INSERT INTO lti_deep_links (token_hash, user_id, platform_id, deployment_id, course_id, settings, created_at_ms, "
+          "expires_at_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+          d.token_hash, d.user_id, d.platform_id, d.deployment_id, d.course_id, d.settings.dump(), d.created_at_ms,
+          d.expires_at_ms);
+    });
+  }
+
+  std::optional<LtiDeepLink> find_deep_link(const std::string& token_hash, std::int64_t now_ms) override {
+    return guarded("find_deep_link", [&] {
+      return reader_.lock()->first(
+          "SELECT token_hash, user_id, platform_id, deployment_id, course_id, settings, created_at_ms, expires_at_ms "
+          "FROM lti_deep_links WHERE token_hash = ? AND expires_at_ms > ?",
+          token_hash, now_ms, [](const Row& r) {
+            return LtiDeepLink{r.text(0), r.int64(1), r.int64(2), r.text(3), r.int64(4),
+                               nlohmann::json::parse(r.text(5), nullptr, false), r.int64(6), r.int64(7)};
+          });
+    });
+  }
+
+  bool take_deep_link(const std::string& token_hash) override {
+    return guarded("take_deep_link", [&] {
+      return writer_.lock()->run("DELETE FROM lti_deep_links WHERE token_hash = ?", token_hash) > 0;
+    });
+  }
+
+  int purge_deep_links(std::int64_t now_ms) override {
+    return guarded("purge_deep_links", [&] {
+      return static_cast<int>(writer_.lock()->run("DELETE FROM lti_deep_links WHERE expires_at_ms <= ?", now_ms));
+    });
+  }
+
+  std::optional<std::int64_t> resource_link_assignment(std::int64_t platform_id, const std::string& resource_link_id) override {
+    return guarded("resource_link_assignment", [&] {
+      return reader_.lock()->first(
+          "SELECT assignment_id FROM lti_resource_links WHERE platform_id = ? AND resource_link_id = ?",
+          platform_id, resource_link_id, [](const Row& r) { return r.int64(0); });
+    });
+  }
+
+  void save_resource_link(std::int64_t platform_id, const std::string& resource_link_id, std::int64_t assignment_id) override {
+    guarded("save_resource_link", [&] {
+      writer_.lock()->run(
+          "INSERT INTO lti_resource_links (platform_id, resource_link_id, assignment_id) VALUES (?, ?, ?) "
+          "ON CONFLICT (platform_id, resource_link_id) DO UPDATE SET assignment_id = excluded.assignment_id",
+          platform_id, resource_link_id, assignment_id);
+    });
+  }
+
+  std::optional<std::string> lti_name(std::int64_t user_id) override {
+    return guarded("lti_name", [&] {
+      auto n = reader_.lock()->first("SELECT name FROM lti_users WHERE user_id = ?", user_id,
+                                     [](const Row& r) { return r.text(0); });
+      return n && !n->empty() ? n : std::nullopt;
+    });
+  }
+
   std::optional<LtiContext> context_of_course(std::int64_t course_id) override {
     return guarded("context_of_course", [&] {
       return reader_.lock()->first(

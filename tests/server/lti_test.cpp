@@ -3,6 +3,7 @@
 // against an independent platform is tests/lti/launch.test.mjs.
 #include "lab_client.h"
 
+#include "maglev/server/auth.h"
 #include "maglev/server/lti.h"
 #include "maglev/server/lti_store.h"
 #include "maglev/server/course_store.h"
@@ -217,4 +218,110 @@ TEST(LtiOutbox, OnlyTheOldestPendingScoreOfEachStudentIsDue) {
   EXPECT_EQ(rows[1].last_error, "400 refused");
   EXPECT_EQ(rows[2].attempts, 2);
   EXPECT_EQ(rows[2].sent_at_ms, 1100);
+}
+
+// Deep Linking 2.0 (lti_deep_linking.cpp): an instructor's request is kept under a token, used
+// once; the answer is signed by the tool for the platform, names the assignment in its custom
+// parameter and carries its line item; a later launch of the link finds the assignment only in
+// its own course.
+TEST(LtiDeepLinking, TheAnswerIsSignedForThePlatformAndALaterLaunchFindsTheAssignment) {
+  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+  ServerOptions options;
+  options.lti_key_lead_s = 0;
+  LtiTool tool(*store, options, nullptr);
+  LtiPlatform p = platform();
+  p.auth_endpoint = "https://lms.example/auth";
+  p.token_endpoint = "https://lms.example/token";
+  p.jwks_url = "https://lms.example/jwks";
+  p.id = store->lti().create_platform(p);
+  auto& courses = store->courses();
+  const auto prof = store->create_user("prof", Role::student, "x", 0);
+  const auto course = courses.create_course("c", prof, [] { return std::string("ABCDEFGH"); }, 0);
+  const auto other = courses.create_course("d", prof, [] { return std::string("ABCDEFGJ"); }, 0);
+  AssignmentRecord rec;
+  rec.course_id = course;
+  rec.title = "Lab 1";
+  rec.spec = {{"x", 1}};
+  rec.max_points = 80;
+  const auto aid = courses.create_assignment(rec);
+  rec.course_id = other;
+  const auto foreign = courses.create_assignment(rec);
+
+  const std::string m = "http://purl.imsglobal.org/vocab/lis/v2/membership#";
+  LtiLaunch l;
+  l.platform_id = p.id;
+  l.message_type = "LtiDeepLinkingRequest";
+  l.deployment_id = "dep-1";
+  l.roles = {m + "Instructor"};
+  l.deep_linking_settings = {{"deep_link_return_url", "https://lms.example/dl?x=1"},
+                             {"data", "opaque-7"},
+                             {"accept_types", {"link", "ltiResourceLink"}}};
+  const LtiSignIn who{prof, course, LaunchRole::instructor, false};
+  const std::int64_t t0 = 1'800'000'000'000;
+  const std::string token = tool.begin_deep_link(l, who, t0);
+  ASSERT_GE(token.size(), 32u);
+  EXPECT_FALSE(store->lti().find_deep_link(token, t0)) << "only its hash is kept";
+  const auto d = store->lti().find_deep_link(token_hash(token), t0 + 1000);
+  ASSERT_TRUE(d);
+  EXPECT_EQ(d->course_id, course);
+  EXPECT_EQ(d->settings["data"], "opaque-7");
+  EXPECT_FALSE(store->lti().find_deep_link(token_hash(token), t0 + LtiTool::kDeepLinkLifetimeMs)) << "expired";
+
+  const auto a = courses.get_assignment(aid);
+  const auto answer = tool.answer_deep_link(*d, &*a, "https://lab.example", t0);
+  EXPECT_EQ(answer.return_url, "https://lms.example/dl?x=1");
+  bool unknown = false;
+  const auto v = verify_jwt(answer.jwt, Jwks::parse(tool.keys().jwks(t0)), &unknown);
+  const json& c = v.claims;
+  EXPECT_EQ(c["iss"], "client-1");
+  EXPECT_EQ(c["aud"], "https://lms.example");
+  EXPECT_EQ(c["exp"].get<std::int64_t>() - c["iat"].get<std::int64_t>(), 600);
+  EXPECT_TRUE(c["nonce"].is_string());
+  EXPECT_EQ(c[lti_claim::message_type], "LtiDeepLinkingResponse");
+  EXPECT_EQ(c[lti_claim::version], "1.3.0");
+  EXPECT_EQ(c[lti_claim::deployment_id], "dep-1");
+  EXPECT_EQ(c[lti_claim::dl_data], "opaque-7");
+  ASSERT_EQ(c[lti_claim::content_items].size(), 1u);
+  const json& item = c[lti_claim::content_items][0];
+  EXPECT_EQ(item["type"], "ltiResourceLink");
+  EXPECT_EQ(item["url"], "https://lab.example/");
+  EXPECT_EQ(item["custom"][kAssignmentParameter], std::to_string(aid));
+  EXPECT_EQ(item["lineItem"]["scoreMaximum"], 80);
+  EXPECT_EQ(item["lineItem"]["tag"], lti_tag(aid));
+  // cancelled: an answer with no item
+  const auto none = tool.answer_deep_link(*d, nullptr, "https://lab.example", t0);
+  EXPECT_TRUE(verify_jwt(none.jwt, Jwks::parse(tool.keys().jwks(t0))).claims[lti_claim::content_items].empty());
+  EXPECT_TRUE(store->lti().take_deep_link(token_hash(token)));
+  EXPECT_FALSE(store->lti().take_deep_link(token_hash(token))) << "once";
+
+  // what it refuses
+  LtiLaunch learner = l;
+  learner.roles = {m + "Learner"};
+  EXPECT_THROW(tool.begin_deep_link(learner, who, t0), LtiError);
+  LtiLaunch links_only = l;
+  links_only.deep_linking_settings["accept_types"] = {"link", "html"};
+  EXPECT_THROW(tool.begin_deep_link(links_only, who, t0), LtiError);
+  LtiLaunch plain = l;
+  plain.deep_linking_settings["deep_link_return_url"] = "http://lms.example/dl";
+  EXPECT_THROW(tool.begin_deep_link(plain, who, t0), LtiError);
+  EXPECT_THROW(tool.begin_deep_link(l, LtiSignIn{prof, 0, LaunchRole::instructor, false}, t0), LtiError) << "no course";
+
+  // the link's launches
+  LtiLaunch launch;
+  launch.platform_id = p.id;
+  launch.message_type = "LtiResourceLinkRequest";
+  launch.resource_link_id = "rl-9";
+  launch.custom = {{kAssignmentParameter, std::to_string(aid)}};
+  launch.lineitem_url = "https://lms.example/ags/lineitems/4";
+  EXPECT_EQ(tool.launch_assignment(launch, course), aid);
+  EXPECT_EQ(store->lti().line_item(aid, p.id), "https://lms.example/ags/lineitems/4") << "the LMS's line item is used";
+  launch.custom = nullptr;
+  launch.lineitem_url.reset();
+  EXPECT_EQ(tool.launch_assignment(launch, course), aid) << "the link was recorded";
+  EXPECT_EQ(tool.launch_assignment(launch, other), std::nullopt) << "not in that course";
+  launch.resource_link_id = "rl-10";
+  launch.custom = {{kAssignmentParameter, std::to_string(foreign)}};
+  EXPECT_EQ(tool.launch_assignment(launch, course), std::nullopt) << "another course's assignment";
+  launch.custom = {{kAssignmentParameter, "12; DROP"}};
+  EXPECT_EQ(tool.launch_assignment(launch, course), std::nullopt);
 }

@@ -3,6 +3,8 @@
 // scripts.
 #include "lab.h"
 
+#include "maglev/server/lti_store.h"
+
 #include <chrono>
 #include <cmath>
 
@@ -12,6 +14,22 @@ namespace {
 std::string cookie_header(const std::string& token, long max_age_s, bool secure) {
   return std::string(kCookie) + "=" + token + "; Path=/; HttpOnly; SameSite=Strict; Max-Age=" + std::to_string(max_age_s) +
          (secure ? "; Secure" : "");
+}
+
+// The session cookie of a page inside an LMS's iframe (docs/lti.md): the browser keeps a
+// SameSite=Strict cookie only for a page of the same site as the top window, so this one is
+// SameSite=None, and Partitioned (CHIPS): kept apart for the LMS that frames the lab, so that it
+// goes with the lab's requests only under that LMS's pages, even where third-party cookies are
+// blocked. Its CSRF defence stays the JSON-only and same-origin checks of every state change.
+std::string framed_cookie_header(const std::string& token, long max_age_s) {
+  return std::string(kCookie) + "=" + token + "; Path=/; HttpOnly; Secure; SameSite=None; Partitioned; Max-Age=" +
+         std::to_string(max_age_s);
+}
+
+// Signing out ends both kinds of session cookie.
+void clear_session_cookies(Response& res, bool secure) {
+  res.set(http::field::set_cookie, cookie_header("", 0, secure));
+  res.insert(http::field::set_cookie, framed_cookie_header("", 0));
 }
 
 // The device cookie (auth.h): sent back only to the sign-in route, kept a year.
@@ -150,7 +168,7 @@ Answer revoke_token(Lab& lab, Call& call) {
   const auto id = parse_id(call.params["id"], "token");
   if (!lab.store.delete_user_token(u.id, id)) throw HttpError{http::status::not_found, "token not found"};
   auto res = reply(call, {{"revoked", id}});
-  if (id == call.token_id && call.token_kind == "session") res.set(http::field::set_cookie, cookie_header("", 0, call.client.secure));
+  if (id == call.token_id && call.token_kind == "session") clear_session_cookies(res, call.client.secure);
   return res;
 }
 
@@ -172,19 +190,29 @@ Answer logout(Lab& lab, Call& call) {
     out["revoked"] = 1;
   }
   auto res = reply(call, out);
-  res.set(http::field::set_cookie, cookie_header("", 0, call.client.secure));
+  clear_session_cookies(res, call.client.secure);
   return res;
 }
 
-Answer me(Lab&, Call& call) { return reply(call, user_json(call.need_user())); }
+// The user, with the name its LMS gave it (display_name, or null) and whether it is staff of a
+// course (teaches: an LTI launch makes a student account an instructor or assistant of its course).
+Answer me(Lab& lab, Call& call) {
+  const User& u = call.need_user();
+  json j = user_json(u);
+  const auto name = lab.store.lti().lti_name(u.id);
+  j["display_name"] = name ? json(*name) : json(nullptr);
+  j["teaches"] = u.role != Role::student || !lab.store.courses().staff_courses(u.id).empty();
+  return reply(call, j);
+}
 
 }  // namespace
 
-std::string browser_session_cookie(Lab& lab, const User& user, bool secure, std::int64_t now_ms) {
+std::string browser_session_cookie(Lab& lab, const User& user, bool secure, bool framed, std::int64_t now_ms) {
   lab.store.purge_expired_tokens(now_ms);
   lab.store.trim_tokens(user.id, "session", lab.options.max_sign_ins_per_user - 1, now_ms);
   const NewToken t = issue_token(lab, user, "session", now_ms);
-  return cookie_header(t.token, static_cast<long>(lab.options.token_lifetime_s), secure);
+  const auto age = static_cast<long>(lab.options.token_lifetime_s);
+  return framed ? framed_cookie_header(t.token, age) : cookie_header(t.token, age, secure);
 }
 
 std::vector<Route> auth_routes() {

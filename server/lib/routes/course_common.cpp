@@ -3,6 +3,7 @@
 #include "course_common.h"
 
 #include "maglev/server/grading_jobs.h"
+#include "maglev/server/lti_store.h"
 
 #include <sodium.h>
 
@@ -106,6 +107,19 @@ json course_json(const Course& c, bool teacher) {
             {"created_at_ms", c.created_at_ms},
             {"student_count", c.student_count}};
   if (teacher) j["join_code"] = c.join_code;
+  return j;
+}
+
+json course_view(Lab& lab, const User& u, const Course& c) {
+  const auto role = staff_role(lab.store.courses(), u, c);
+  json j = course_json(c, role.has_value());
+  j["my_role"] = !role ? "student" : *role == CourseRole::instructor ? "instructor" : "assistant";
+  const auto name = lab.store.lti().lti_name(c.instructor_id);   // the LMS's name of an instructor it made
+  j["instructor_name"] = name ? json(*name) : json(c.instructor);
+  const auto ctx = lab.store.lti().context_of_course(c.id);
+  j["lms"] = ctx ? json{{"title", ctx->title}, {"roster_sync", ctx->memberships_url.has_value()},
+                        {"grade_sync", ctx->lineitems_url.has_value()}}
+                 : json(nullptr);
   return j;
 }
 

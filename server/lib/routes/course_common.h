@@ -42,6 +42,10 @@ std::optional<std::optional<std::int64_t>> nullable_int(const json& body, const 
 json optional_json(const std::optional<std::int64_t>& v);
 
 json course_json(const Course& c, bool teacher);
+// course_json as `u` sees it, with u's role in it (my_role: instructor, assistant or student),
+// its instructor's name (instructor_name: the LMS's name, else the user name) and its LMS
+// context (lms: null, or {title, roster_sync, grade_sync}).
+json course_view(Lab& lab, const User& u, const Course& c);
 json student_spec(const json& spec);     // the spec without its hidden plants
 json assignment_json(const AssignmentRecord& a, bool teacher);
 std::optional<double> final_points(const SubmissionRecord& s);   // the override, else the grade

@@ -20,7 +20,7 @@ Answer create_course(Lab& lab, Call& call) {
   const json body = object_with(parse_body(call.req), {"name"}, "body");
   const std::string name = name_field(body, "name", "body");
   const auto id = courses.create_course(name, u.id, new_join_code, unix_ms());
-  auto res = reply(call, course_json(*courses.get_course(id), true), http::status::created);
+  auto res = reply(call, course_view(lab, u, *courses.get_course(id)), http::status::created);
   res.set(http::field::location, "/api/courses/" + std::to_string(id));
   return res;
 }
@@ -39,7 +39,7 @@ Answer list_courses(Lab& lab, Call& call) {
       if (std::none_of(list.begin(), list.end(), [&](const Course& o) { return o.id == c.id; })) list.push_back(std::move(c));
   }
   json out = json::array();
-  for (const auto& c : list) out.push_back(course_json(c, is_staff(courses, u, c)));
+  for (const auto& c : list) out.push_back(course_view(lab, u, c));
   return reply(call, {{"courses", out}});
 }
 
@@ -68,7 +68,7 @@ Answer join_course(Lab& lab, Call& call) {
   }
   lab.join_throttle.succeeded(key);
   courses.enrol(c->id, u.id, unix_ms());
-  return reply(call, course_json(*courses.get_course(c->id), false));
+  return reply(call, course_view(lab, u, *courses.get_course(c->id)));
 }
 
 Answer get_course(Lab& lab, Call& call) {
@@ -76,10 +76,13 @@ Answer get_course(Lab& lab, Call& call) {
   CourseStore& courses = lab.store.courses();
   bool teacher = false;
   const Course c = visible_course(courses, u, course_id(call), &teacher);
-  json j = course_json(c, teacher);
+  json j = course_view(lab, u, c);
   if (teacher) {
     json students = json::array();
-    for (const auto& s : courses.course_students(c.id)) students.push_back({{"id", s.id}, {"username", s.username}});
+    for (const auto& s : courses.course_students(c.id)) {
+      const auto name = lab.store.lti().lti_name(s.id);
+      students.push_back({{"id", s.id}, {"username", s.username}, {"display_name", name ? json(*name) : json(nullptr)}});
+    }
     j["students"] = students;
   }
   return reply(call, j);

@@ -58,7 +58,8 @@ std::vector<Route> lti_routes();          // lti_routes.cpp: LTI 1.3 keys, login
 
 // A new browser sign-in of `user` (auth_routes.cpp): its session token, the oldest past
 // max_sign_ins_per_user ended; returns the Set-Cookie value of its session cookie.
-std::string browser_session_cookie(Lab& lab, const User& user, bool secure, std::int64_t now_ms);
+// framed: for a page inside another site's iframe (an LMS): SameSite=None, Secure, Partitioned.
+std::string browser_session_cookie(Lab& lab, const User& user, bool secure, bool framed, std::int64_t now_ms);
 
 // A path outside the API: a file of the front end (static_files.cpp).
 Answer static_file(const Lab& lab, const Call& call, const std::string& path, const std::vector<std::string>& segments);

@@ -9,6 +9,8 @@
 #include "maglev/server/lti_store.h"
 #include "maglev/server/score_outbox.h"
 
+#include <sodium.h>
+
 #include <chrono>
 
 namespace maglev::server {
@@ -81,7 +83,9 @@ Answer login(Lab& lab, Call& call) {
     res.set(http::field::location, r.location);
     // The launch comes back as a cross-site form post: only a SameSite=None cookie comes with it,
     // and browsers keep those only when Secure.
-    res.set(http::field::set_cookie, r.cookie_name + "=" + r.cookie_value + "; Path=/lti/; HttpOnly; Secure; SameSite=None; Max-Age=" +
+    // Partitioned (CHIPS): inside the LMS's iframe it is kept for that LMS's pages even where
+    // third-party cookies are blocked; in a window of its own it is an ordinary cookie.
+    res.set(http::field::set_cookie, r.cookie_name + "=" + r.cookie_value + "; Path=/lti/; HttpOnly; Secure; SameSite=None; Partitioned; Max-Age=" +
                                          std::to_string(LtiTool::kStateLifetimeMs / 1000));
     return res;
   } catch (const LtiError& e) {
@@ -93,7 +97,7 @@ Answer launch(Lab& lab, Call& call) {
   auto& t = tool(lab);
   const std::int64_t now = unix_ms();
   LtiSignIn who;
-  std::string state;
+  std::string state, location = "/";
   try {
     const auto f = fields(call);
     auto get = [&](const char* k) {
@@ -107,17 +111,113 @@ Answer launch(Lab& lab, Call& call) {
     const std::string cookie_header = cookies == call.req.end() ? std::string() : std::string(cookies->value());
     const LtiLaunch l = t.launch(get("id_token"), state,
                                  [&](const std::string& name) { return std::string(cookie_value(cookie_header, name)); }, now);
+    const bool deep_link = l.message_type == "LtiDeepLinkingRequest";
+    if (deep_link && l.role() != LaunchRole::instructor)   // before anything is provisioned
+      throw LtiError("only an instructor of the course adds lab activities to it (this launch's roles give no instructor role)");
     who = t.provision(l, now);
+    // Where the browser goes: the deep linking picker, the assignment of a resource link made by
+    // one, or the course.
+    if (deep_link) location = "/#/deep-link/" + t.begin_deep_link(l, who, now);
+    else if (const auto a = who.course_id ? t.launch_assignment(l, who.course_id) : std::nullopt)
+      location = "/#/assignments/" + std::to_string(*a);
+    else if (who.course_id)
+      location = "/#/courses/" + std::to_string(who.course_id);
   } catch (const LtiError& e) {
     return refused(call, e.what());
   }
   const auto user = lab.store.find_user(who.user_id);
   if (!user) throw HttpError{http::status::internal_server_error, "the launched user vanished"};
   Response res = make_response(call.req, http::status::see_other, "", "text/plain");
-  res.set(http::field::location, who.course_id ? "/#/courses/" + std::to_string(who.course_id) : "/");
-  res.insert(http::field::set_cookie, browser_session_cookie(lab, *user, call.client.secure, now));
-  res.insert(http::field::set_cookie, LtiTool::state_cookie_name(state) + "=; Path=/lti/; HttpOnly; Secure; SameSite=None; Max-Age=0");
+  res.set(http::field::location, location);
+  // In the LMS's iframe (the browser says so: Sec-Fetch-Dest) the session cookie must be one the
+  // browser keeps for a framed page (auth_routes.cpp); in a window of its own, the usual one.
+  const auto dest = call.req.find("Sec-Fetch-Dest");
+  const bool framed = dest != call.req.end() && (dest->value() == "iframe" || dest->value() == "frame");
+  res.insert(http::field::set_cookie, browser_session_cookie(lab, *user, call.client.secure, framed, now));
+  res.insert(http::field::set_cookie, LtiTool::state_cookie_name(state) + "=; Path=/lti/; HttpOnly; Secure; SameSite=None; Partitioned; Max-Age=0");
   return res;
+}
+
+// ---------------------------------------------------------------- deep linking
+
+// The deep linking request of `token` for the signed-in user who launched it, or 404.
+LtiDeepLink deep_link_of(Lab& lab, const Call& call, const std::string& token, std::int64_t now) {
+  const User& u = call.need_user();
+  auto d = token.size() <= 200 ? lab.store.lti().find_deep_link(token_hash(token), now) : std::nullopt;
+  if (!d || d->user_id != u.id)
+    throw HttpError{http::status::not_found, "no such deep linking request: it was answered already, or it expired after " +
+                                                 std::to_string(LtiTool::kDeepLinkLifetimeMs / 60000) +
+                                                 " minutes (add the activity from the LMS again)"};
+  return *d;
+}
+
+// GET /api/lti/deep-links/{token}: what the picker shows (the course and its assignments).
+Answer get_deep_link(Lab& lab, Call& call) {
+  const auto now = unix_ms();
+  const LtiDeepLink d = deep_link_of(lab, call, call.params.at("token"), now);
+  const auto course = lab.store.courses().get_course(d.course_id);
+  if (!course) throw HttpError{http::status::not_found, "the course of this request was deleted"};
+  const auto platform = lab.store.lti().get_platform(d.platform_id);
+  json as = json::array();
+  for (const auto& a : lab.store.courses().list_assignments(d.course_id)) as.push_back(assignment_json(a, true));
+  const json& s = d.settings;
+  return reply(call, {{"course", course_view(lab, call.need_user(), *course)},
+                      {"assignments", as},
+                      {"platform", platform ? platform->name : std::string()},
+                      {"return_origin", url_origin(s.value("deep_link_return_url", ""))},
+                      {"title", s.contains("title") && s["title"].is_string() ? s["title"] : json(nullptr)},
+                      {"accept_lineitem", s.value("accept_lineitem", true)},
+                      {"expires_at_ms", d.expires_at_ms}});
+}
+
+// The page that posts the signed answer to the LMS: by script at once, or by its button. Its
+// policy lets it post to the LMS's return URL only and run only its own line of script.
+Response post_back_page(const Call& call, const LtiTool::DeepLinkAnswer& answer) {
+  static const std::string script = "document.getElementById('back').submit();";
+  unsigned char digest[crypto_hash_sha256_BYTES];
+  crypto_hash_sha256(digest, reinterpret_cast<const unsigned char*>(script.data()), script.size());
+  char b64[sodium_base64_ENCODED_LEN(crypto_hash_sha256_BYTES, sodium_base64_VARIANT_ORIGINAL)];
+  sodium_bin2base64(b64, sizeof b64, digest, sizeof digest, sodium_base64_VARIANT_ORIGINAL);
+  const std::string origin = url_origin(answer.return_url);
+  if (origin.empty()) throw HttpError{http::status::bad_gateway, "the LMS's return URL is not one a page can post to"};
+  const std::string body =
+      "<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>Back to your LMS</title></head><body>"
+      "<h1>Back to your LMS</h1><p>" + html_escape(answer.message) + "</p>"
+      "<form id=\"back\" method=\"post\" action=\"" + html_escape(answer.return_url) + "\">"
+      "<input type=\"hidden\" name=\"JWT\" value=\"" + html_escape(answer.jwt) + "\">"
+      "<button type=\"submit\">Return to the LMS</button></form>"
+      "<script>" + script + "</script></body></html>\n";
+  Response res = make_response(call.req, http::status::ok, body, "text/html; charset=utf-8");
+  res.set("Content-Security-Policy", "default-src 'none'; script-src 'sha256-" + std::string(b64) +
+                                         "'; form-action " + origin + "; base-uri 'none'; frame-ancestors " + origin);
+  res.set(http::field::cache_control, "no-store");
+  return res;
+}
+
+// POST /lti/deep-links/{token} (the picker's form: assignment_id, or cancel): the answer to the
+// LMS, once. The request is taken before it is answered, so a second post finds nothing.
+Answer answer_deep_link(Lab& lab, Call& call) {
+  auto& t = tool(lab);
+  const auto now = unix_ms();
+  const std::string token = call.params.at("token");
+  const LtiDeepLink d = deep_link_of(lab, call, token, now);
+  const auto f = fields(call);
+  std::optional<AssignmentRecord> a;
+  if (!f.count("cancel")) {
+    const auto it = f.find("assignment_id");
+    if (it == f.end() || it->second.empty())
+      return page(call, http::status::bad_request, "Choose a lab assignment", "The form had no assignment_id: go back and pick one.");
+    a = lab.store.courses().get_assignment(parse_id(it->second, "assignment"));
+    if (!a || a->course_id != d.course_id)
+      return page(call, http::status::not_found, "No such assignment in this course",
+                  "The assignment " + config::excerpt(it->second, 20) + " is not one of this course's: go back and pick one of the list.");
+  }
+  if (!lab.store.lti().take_deep_link(token_hash(token))) throw HttpError{http::status::not_found, "this deep linking request was answered already"};
+  try {
+    return post_back_page(call, t.answer_deep_link(d, a ? &*a : nullptr, tool_base(lab, call), now));
+  } catch (const LtiError& e) {
+    return page(call, http::status::bad_gateway, "The lab could not answer your LMS", e.what());
+  }
 }
 
 // ---------------------------------------------------------------- registration (admin)
@@ -275,6 +375,9 @@ std::vector<Route> lti_routes() {
       {v::get, "/lti/login", "LTI 1.3 OIDC third-party initiated login", login, true},
       {v::post, "/lti/login", "LTI 1.3 OIDC third-party initiated login (form post)", login, true},
       {v::post, "/lti/launch", "LTI 1.3 launch: the platform's id_token (form post)", launch, true},
+      {v::get, "/api/lti/deep-links/{token}", "a deep linking request waiting for the instructor's choice (its launcher)", get_deep_link},
+      {v::post, "/lti/deep-links/{token}", "answer a deep linking request: the chosen assignment, posted back to the LMS (the picker's form)",
+       answer_deep_link, false, true},
       {v::get, "/api/admin/lti/platforms", "registered LTI platforms (admin)", list_platforms},
       {v::post, "/api/admin/lti/platforms", "register an LTI platform (admin)", create_platform},
       {v::delete_, "/api/admin/lti/platforms/{id}", "remove an LTI platform (admin)", delete_platform},

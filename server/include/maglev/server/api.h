@@ -65,8 +65,11 @@ struct Route {
   std::string summary;
   Handler handler = nullptr;
   // Exempt from the CSRF checks of state-changing requests (JSON only, same origin): for a
-  // route that a foreign site posts to by design (an LMS launch). None is, today.
+  // route that a foreign site posts to by design (the LTI login and launch of an LMS).
   bool cross_site = false;
+  // A same-origin HTML form post (one of the lab's own pages navigates with it): exempt from the
+  // JSON-only check, not from the same-origin one.
+  bool form_post = false;
 };
 
 // The OpenAPI 3 document of the whole API (compiled in from server/openapi.json).

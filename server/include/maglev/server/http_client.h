@@ -72,6 +72,10 @@ std::string url_origin(const std::string& url);
 // The items of a comma-separated option ("a, b,c"), trimmed, empty ones left out.
 std::vector<std::string> split_list(const std::string& comma_separated);
 
+// A peer's answer body for an error message: surrounding white space dropped, at most `max`
+// bytes, control characters escaped (config::excerpt).
+std::string body_excerpt(const std::string& body, std::size_t max = 200);
+
 // application/x-www-form-urlencoded of the pairs.
 std::string form_encode(const std::vector<std::pair<std::string, std::string>>& fields);
 

@@ -19,6 +19,7 @@
 // Instructor → instructor of it, TeachingAssistant → assistant, Learner → enrolled student.
 #pragma once
 
+#include "maglev/server/course_store.h"
 #include "maglev/server/http_client.h"
 #include "maglev/server/jwt.h"
 #include "maglev/server/lti_store.h"
@@ -39,6 +40,11 @@
 
 namespace maglev::server {
 
+// The tag and resource id of an assignment's line item in an LMS (AGS), and the custom parameter
+// of the resource links the lab makes (Deep Linking) that names the assignment.
+std::string lti_tag(std::int64_t assignment_id);
+inline constexpr const char* kAssignmentParameter = "maglev_assignment_id";
+
 // A refused login or launch; the message says what was wrong (it is shown to the user).
 class LtiError : public std::runtime_error {
  public:
@@ -56,6 +62,10 @@ inline constexpr const char* context = "https://purl.imsglobal.org/spec/lti/clai
 inline constexpr const char* nrps = "https://purl.imsglobal.org/spec/lti-nrps/claim/namesroleservice";
 inline constexpr const char* ags = "https://purl.imsglobal.org/spec/lti-ags/claim/endpoint";
 inline constexpr const char* deep_linking = "https://purl.imsglobal.org/spec/lti-dl/claim/deep_linking_settings";
+inline constexpr const char* custom = "https://purl.imsglobal.org/spec/lti/claim/custom";
+inline constexpr const char* content_items = "https://purl.imsglobal.org/spec/lti-dl/claim/content_items";
+inline constexpr const char* dl_data = "https://purl.imsglobal.org/spec/lti-dl/claim/data";
+inline constexpr const char* dl_msg = "https://purl.imsglobal.org/spec/lti-dl/claim/msg";
 }  // namespace lti_claim
 
 // The role a launch gives in its course (the highest of its LTI roles), if any.
@@ -73,6 +83,7 @@ struct LtiLaunch {
   std::string target_link_uri;
   std::optional<std::string> memberships_url, lineitems_url, lineitem_url;
   nlohmann::json deep_linking_settings;                       // null unless a deep linking request
+  nlohmann::json custom;                                      // the custom claim (an object), or null
   LaunchRole role() const { return launch_role(roles); }
 };
 
@@ -153,6 +164,26 @@ class LtiTool {
     std::vector<std::string> dropped_users;
   };
   RosterSync sync_roster(std::int64_t course_id, std::int64_t now_ms);
+
+  // Deep Linking 2.0 (docs/lti.md). begin_deep_link keeps an instructor's deep linking request
+  // (the launch's settings, course and deployment) for kDeepLinkLifetimeMs and returns the token
+  // that names it in the page's address; throws LtiError for a request the lab cannot answer (no
+  // course, not an instructor of it, no ltiResourceLink accepted). answer_deep_link signs the
+  // LtiDeepLinkingResponse for the chosen assignment, with its line item (none chosen: an empty
+  // answer, the instructor cancelled); the caller takes the request first (single use).
+  std::string begin_deep_link(const LtiLaunch& launch, const LtiSignIn& who, std::int64_t now_ms);
+  struct DeepLinkAnswer {
+    std::string return_url;   // where the browser posts the JWT (checked: https, or a listed test host)
+    std::string jwt;
+    std::string message;      // what the lab tells the instructor
+  };
+  DeepLinkAnswer answer_deep_link(const LtiDeepLink& request, const AssignmentRecord* assignment,
+                                  const std::string& tool_base, std::int64_t now_ms);
+  static constexpr std::int64_t kDeepLinkLifetimeMs = 30 * 60 * 1000;
+  // The assignment a resource-link launch opens: the one its custom parameter names, else the one
+  // recorded for its resource link, if it is an assignment of `course_id`. Records the link, and
+  // the line item the LMS coupled to it (the AGS claim's lineitem), for that assignment.
+  std::optional<std::int64_t> launch_assignment(const LtiLaunch& launch, std::int64_t course_id);
 
   // The name of the state cookie of a state (one per launch under way, so tabs do not clash).
   static std::string state_cookie_name(const std::string& state);

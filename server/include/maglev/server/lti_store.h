@@ -56,6 +56,18 @@ struct LtiContext {
   std::optional<std::string> memberships_url, lineitems_url;
 };
 
+// A deep linking request waiting for the instructor's choice (migrations/0005).
+struct LtiDeepLink {
+  std::string token_hash;
+  std::int64_t user_id = 0;
+  std::int64_t platform_id = 0;
+  std::string deployment_id;
+  std::int64_t course_id = 0;
+  nlohmann::json settings;   // the deep_linking_settings claim
+  std::int64_t created_at_ms = 0;
+  std::int64_t expires_at_ms = 0;
+};
+
 // A score waiting in (or gone through) the outbox.
 struct OutboxScore {
   std::int64_t id = 0;
@@ -112,6 +124,8 @@ class LtiStore {
                                const std::string& email) = 0;
   // The (issuer, subject) of a lab user made by a launch or a roster sync.
   virtual std::optional<std::pair<std::string, std::string>> lti_identity(std::int64_t user_id) = 0;
+  // The name the LMS gave the user (its name claim), if any.
+  virtual std::optional<std::string> lti_name(std::int64_t user_id) = 0;
 
   // Assignment and Grade Services: line items and the score outbox
   virtual std::optional<std::string> line_item(std::int64_t assignment_id, std::int64_t platform_id) = 0;
@@ -130,6 +144,16 @@ class LtiStore {
   virtual std::optional<LtiContext> find_context(std::int64_t platform_id, const std::string& context_id) = 0;
   virtual void save_context(const LtiContext& context) = 0;   // insert or update (by platform and context)
   virtual std::optional<LtiContext> context_of_course(std::int64_t course_id) = 0;
+
+  // Deep Linking 2.0: requests waiting for the instructor (single-use), and the resource links
+  // they made. find_deep_link returns an unexpired request only; take_deep_link deletes it and
+  // says whether it was there (a second answer to the same request finds nothing).
+  virtual void save_deep_link(const LtiDeepLink& request) = 0;
+  virtual std::optional<LtiDeepLink> find_deep_link(const std::string& token_hash, std::int64_t now_ms) = 0;
+  virtual bool take_deep_link(const std::string& token_hash) = 0;
+  virtual int purge_deep_links(std::int64_t now_ms) = 0;
+  virtual std::optional<std::int64_t> resource_link_assignment(std::int64_t platform_id, const std::string& resource_link_id) = 0;
+  virtual void save_resource_link(std::int64_t platform_id, const std::string& resource_link_id, std::int64_t assignment_id) = 0;
 };
 
 }  // namespace maglev::server
