@@ -83,6 +83,17 @@ if(NODE_EXECUTABLE AND NOT MAGLEV_SANITIZE)
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/lti)
   set_tests_properties(lti_browser_tests PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE ENVIRONMENT
     "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
+  # the admin page and the LMS parts of the course page (imports tests/lti's test LMS)
+  add_test(NAME web_admin_tests COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/web/admin.test.mjs
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/lti)
+  set_tests_properties(web_admin_tests PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE ENVIRONMENT
+    "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
+  # the whole LMS path in chromium: deep linking, the student's launch, submission, grade at the LMS,
+  # and the lab inside the LMS's iframe with third-party cookies blocked
+  add_test(NAME lti_deep_link_tests COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/lti/deeplink.test.mjs
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/lti)
+  set_tests_properties(lti_deep_link_tests PROPERTIES TIMEOUT 400 RUN_SERIAL TRUE ENVIRONMENT
+    "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
   add_test(NAME web_rig_tests COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/web/rig.test.mjs
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(web_rig_tests PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE ENVIRONMENT

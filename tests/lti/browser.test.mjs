@@ -45,7 +45,10 @@ try {
     const cookies = await context.cookies(url);
     assert.ok(cookies.some((c) => c.name === 'maglev_session' && c.httpOnly), 'the session cookie');
     assert.ok(!cookies.some((c) => c.name.startsWith('mlab_lti_')), 'the launch state cookie is gone');
-    await page.getByText(/^lti-[0-9a-f]{16} \(student\)$/).waitFor({ timeout: 10000 });   // the header's signed-in user
+    // the header's signed-in user: the LMS's name, staff of the course (a student account otherwise)
+    await page.getByText('Grace Hopper (course staff)', { exact: true }).waitFor({ timeout: 10000 });
+    assert.match(await page.locator('.who').getAttribute('title'), /^user name lti-[0-9a-f]{16}$/);
+    assert.ok(await page.locator('.tab[data-tab="instructor"]').isVisible(), 'the Instructor tab');
     await page.screenshot({ path: path.join(artifacts, 'lti-launch.png') });
     await context.close();
   });

@@ -845,6 +845,16 @@ ${payload[CLAIMS.DL_MSG] ? `<p class="msg">${escapeHtml(payload[CLAIMS.DL_MSG])}
     if (parts[0] === 'ags' && parts.length >= 3 && parts[2] === 'lineitems' && parts.length <= 5) {
       return handleAgs(req, res, url, parts[1], parts.slice(3));
     }
+    if (path === '/course-frame' && req.method === 'GET') {
+      // An LMS course page that shows the tool inside an iframe (how most LMSs embed a tool):
+      // the tool's page is then a third-party frame under this site.
+      const src = url.searchParams.get('src') || '';
+      if (!/^https?:\/\//.test(src)) throw new HttpError(400, 'src must be an http(s) URL');
+      return sendHtml(res, 200, `<!DOCTYPE html><html><head><meta charset="utf-8"><title>LMS course</title></head>
+<body><h1>LMS course page</h1><iframe id="tool" title="maglev-lab" src="${escapeHtml(src)}" width="1200" height="800"
+ allow="clipboard-write"></iframe></body></html>
+`);
+    }
     if (path === '/return' && req.method === 'GET') {
       // launch_presentation.return_url: where the tool may send the user back.
       return sendHtml(res, 200, '<!DOCTYPE html><html><body><h1>Back at the platform</h1></body></html>\n');
@@ -890,6 +900,8 @@ ${payload[CLAIMS.DL_MSG] ? `<p class="msg">${escapeHtml(payload[CLAIMS.DL_MSG])}
     authUrl: `${base}/auth`,
     tokenUrl: `${base}/token`,
     deepLinkReturnUrl: `${base}/deeplink/return`,
+    /** An LMS page that shows `src` (a launch's loginUrl) in an iframe. */
+    framePage: (src) => `${base}/course-frame?src=${encodeURIComponent(src)}`,
     /** Every score accepted, in order: { lineItemId, ...score body }. */
     scores,
     /** Line item id (URL) -> line item JSON. */

@@ -44,7 +44,13 @@ export async function api<T = unknown>(method: string, url: string, body?: unkno
   return data as T;
 }
 
-export interface User { id: number; username: string; role: string }
+export interface User {
+  id: number; username: string; role: string;
+  /** the name the user's LMS gave (LTI), or null */
+  display_name?: string | null;
+  /** an instructor or assistant of some course (an LTI launch can make a student account one) */
+  teaches?: boolean;
+}
 
 export interface ParamSpec { name: string; value: number; unit: string; min: number; max: number; description: string }
 export interface SimParamSpec { name: string; min: number; max: number; description: string }
@@ -117,3 +123,35 @@ export interface RunDetail extends RunSummary {
   changes: { sample: number; at_ms?: number; change: Change }[];
 }
 export interface Trace { rows: number; columns: string[]; data: Record<string, number[]> }
+
+// ---------- LTI 1.3 (docs/lti.md): the admin page and the LMS parts of the course page ----------
+
+/** The user's role in one course (GET /api/courses: my_role). */
+export type CourseRole = 'instructor' | 'assistant' | 'student';
+/** The LMS course a lab course is linked to (GET /api/courses: lms, or null). */
+export interface LmsLink { title: string; roster_sync: boolean; grade_sync: boolean }
+/** POST /api/courses/{id}/roster/sync. */
+export interface RosterSync {
+  pages: number; members: number; enrolled: number; already_enrolled: number; staff: number; dropped: number;
+  dropped_users: string[]; course?: unknown;
+}
+/** One score's delivery to the LMS (GET /api/assignments/{id}/scores). */
+export interface ScoreDelivery {
+  id: number; student_id: number; student: string;
+  score: { scoreGiven?: number; scoreMaximum?: number; activityProgress?: string; gradingProgress?: string; timestamp?: string; comment?: string; userId?: string };
+  state: 'pending' | 'sent' | 'failed'; attempts: number; created_at_ms: number;
+  sent_at_ms: number | null; next_attempt_at_ms: number | null; last_error: string | null;
+}
+/** A registered LMS (GET /api/admin/lti/platforms). */
+export interface LtiPlatform {
+  id: number; name: string; issuer: string; client_id: string; auth_endpoint: string; token_endpoint: string; jwks_url: string;
+  deployment_ids: string[]; created_at_ms: number;
+}
+/** What the admin pastes into the LMS (GET /api/admin/lti/configuration). */
+export interface ToolConfiguration {
+  tool_url: string; initiate_login_url: string; redirect_uris: string[]; public_jwks_url: string; deep_linking_url: string;
+}
+/** A JSON Web Key Set (GET /lti/jwks). */
+export interface Jwks { keys: { kid: string; kty?: string; alg?: string; use?: string }[] }
+/** POST /api/admin/lti/keys: the new key, published now, signing from signs_from_ms. */
+export interface KeyRotation { kid: string; signs_from_ms: number; jwks: Jwks }

@@ -62,17 +62,36 @@ export class StudentCourses {
       this.els.error.textContent = `Could not load your courses: ${(e as Error).message}`;
       return;
     }
+    courses = courses.filter((c) => (c.my_role ?? 'student') === 'student');   // staff see theirs on the instructor's page
     const list = this.els.list;
     list.replaceChildren();
     if (!courses.length) list.append(el('p', { class: 'hint empty-note' }, 'You are not in any course yet. Join one with the code your instructor gave you.'));
+    const loading: Promise<void>[] = [];
     for (const c of courses) {
       const sec = el('section', { class: 'card course', 'aria-label': c.name });
       sec.dataset.courseId = String(c.id);
-      sec.innerHTML = `<h2>${esc(c.name)}</h2><p class="hint">Instructor: ${esc(c.instructor ?? '')}</p><div class="assignments"><p class="status">Loading assignments…</p></div>`;
+      sec.innerHTML = `<h2 tabindex="-1">${esc(c.name)}</h2><p class="hint">Instructor: ${esc(c.instructor_name ?? c.instructor ?? '')}${c.lms ? ` · in your LMS: ${esc(c.lms.title)}` : ''}</p><div class="assignments"><p class="status">Loading assignments…</p></div>`;
       list.append(sec);
-      void this.loadAssignments(c, find(sec, '.assignments', HTMLElement));
+      loading.push(this.loadAssignments(c, find(sec, '.assignments', HTMLElement)));
     }
+    await Promise.all(loading);
   }
+
+  /** Brings a course, or one of its assignments, into view (an address: #/courses/ID, #/assignments/ID). */
+  focus(courseId: number, assignmentId?: number) {
+    this.root.querySelectorAll('.focused').forEach((e) => e.classList.remove('focused'));
+    const sel = assignmentId !== undefined ? `article.assignment[data-assignment-id="${assignmentId}"]` : `section.course[data-course-id="${courseId}"]`;
+    const target = this.root.querySelector<HTMLElement>(sel);
+    if (!target) {
+      this.notFound(assignmentId !== undefined ? `The assignment ${assignmentId} is not in your courses.` : `You are not in the course ${courseId}.`);
+      return;
+    }
+    target.classList.add('focused');
+    target.scrollIntoView({ block: 'start' });
+    target.querySelector<HTMLElement>('h2, h3')?.focus();
+  }
+
+  notFound(message: string) { this.els.error.textContent = message; }
 
   private async loadAssignments(c: Course, box: HTMLElement) {
     let as: Assignment[];
@@ -84,12 +103,14 @@ export class StudentCourses {
     }
     box.replaceChildren();
     if (!as.length) box.append(el('p', { class: 'hint' }, 'No assignments yet.'));
+    const cards: Promise<void>[] = [];
     for (const a of as) {
-      const art = el('article', { class: 'assignment' });
+      const art = el('article', { class: 'assignment', 'aria-label': a.title });
       art.dataset.assignmentId = String(a.id);
       box.append(art);
-      new AssignmentCard(art, a, this.bench).render();
+      cards.push(new AssignmentCard(art, a, this.bench).render());
     }
+    await Promise.all(cards);
   }
 }
 
@@ -106,7 +127,7 @@ class AssignmentCard {
     const past = a.deadline_ms !== null && Date.now() > a.deadline_ms;
     const hiddenN = s.hidden_plant_count ?? s.hidden_plants?.length ?? 0;
     this.root.innerHTML = `
-      <div class="a-head"><h3>${esc(a.title)}</h3><span class="points-max">${fmt(a.max_points)} points</span></div>
+      <div class="a-head"><h3 tabindex="-1">${esc(a.title)}</h3><span class="points-max">${fmt(a.max_points)} points</span></div>
       <p class="a-meta">${esc(PRESET_LABEL[s.preset] ?? s.preset)} · ${esc(refText(s.reference))} · ${fmt(s.duration_s)} s
         · controllers: ${esc(s.allowed_controller_types.join(', '))}${a.rig_required ? ' · <b>a run on a physical rig is required</b>' : ''}</p>
       <p class="a-meta">Deadline: <span class="${past ? 'bad' : ''}">${a.deadline_ms ? esc(when(a.deadline_ms)) + (past ? ' (passed)' : '') : 'none'}</span>

@@ -7,7 +7,13 @@ import { el, esc, fmt, metricInfo, metricText } from './format';
 
 export interface Course {
   id: number; name: string; instructor_id: number; instructor: string; join_code?: string;
-  created_at_ms: number; student_count: number; students?: { id: number; username: string }[];
+  created_at_ms: number; student_count: number; students?: { id: number; username: string; display_name?: string | null }[];
+  /** the instructor's name (the LMS's, else the user name) */
+  instructor_name?: string;
+  /** the caller's role in the course */
+  my_role?: 'instructor' | 'assistant' | 'student';
+  /** the LMS course it is linked to (LTI), or null */
+  lms?: { title: string; roster_sync: boolean; grade_sync: boolean } | null;
 }
 export interface Criterion { metric: string; comparison: 'at_most' | 'at_least' | 'abs_at_most'; bound: number; points: number }
 export interface HiddenPlant { name?: string; seed: number; variations?: Record<string, number>; parameters?: Record<string, number> }

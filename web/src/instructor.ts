@@ -1,9 +1,13 @@
 // The instructor's pages (instructors and admins): courses (create, join code, enrol by list,
 // students), assignments (the editor), a submissions table per assignment with grades, the
 // breakdown per plant, override with a comment, regrade with the job's progress and the CSV
-// export; and a student's runs in the course, overlaid with the history's overlay.
+// export; and a student's runs in the course, overlaid with the history's overlay. A course linked
+// to an LMS (LTI 1.3, docs/lti.md) shows its LMS course, syncs its roster from the LMS and shows
+// each score's delivery to the LMS's gradebook. Only the courses the user teaches or assists in are
+// listed (an LTI user can be a student in one course and staff in another); a teaching assistant
+// does not see the controls the server keeps for the course's instructors.
 import type uPlot from 'uplot';
-import { api, ApiError, type PresetsResponse, type RunSummary } from './api';
+import { api, ApiError, type CourseRole, type LmsLink, type PresetsResponse, type RosterSync, type RunSummary, type ScoreDelivery, type User } from './api';
 import { AssignmentEditor } from './assignment-editor';
 import { refText } from './describe';
 import { byId, find } from './dom';
@@ -11,11 +15,33 @@ import { el, esc, fmt, metricText, PRESET_LABEL } from './format';
 import { plural, pollJob, pointsText, teacherBreakdown, when, type Assignment, type Course, type Submission } from './grades';
 import { overlayRuns } from './overlay';
 
+/** A student of the course as its staff see them: the name their LMS gave them, when it did. */
+interface CourseStudent { id: number; username: string; display_name?: string | null }
+/** A course as its staff see it (GET /api/courses/{id}): the user's role in it, its LMS link. */
+interface StaffCourse extends Omit<Course, 'students'> {
+  students?: CourseStudent[]; my_role?: CourseRole; lms?: LmsLink | null;
+}
+
+const ASSISTANT_HINT = 'You assist in this course: you see and grade its submissions; its instructors change the course, its students and its assignments.';
+
+/** The name to show for a student: the LMS's name beside the lab's user name. */
+function studentCell(s: CourseStudent): string {
+  return s.display_name ? `<span class="display-name">${esc(s.display_name)}</span> <span class="hint uname">${esc(s.username)}</span>` : esc(s.username);
+}
+
+/** The courses the user teaches or assists in (an answer without my_role: every course, as before). */
+function staffOnly(courses: StaffCourse[]): StaffCourse[] {
+  return courses.filter((c) => c.my_role === undefined || c.my_role === 'instructor' || c.my_role === 'assistant');
+}
+
+const STATE_TEXT: Record<ScoreDelivery['state'], string> = { pending: 'waiting', sent: 'sent', failed: 'failed' };
+
 export class Instructor {
   private root: HTMLElement;
   private P: PresetsResponse;
-  private courses: Course[] = [];
-  private course: Course | null = null;
+  private courses: StaffCourse[] = [];
+  private course: StaffCourse | null = null;
+  private me: User | null | undefined;   // undefined: not asked yet
   private assignments: Assignment[] = [];
   private readonly els: {
     list: HTMLUListElement; name: HTMLInputElement; ncError: HTMLElement; error: HTMLElement; none: HTMLElement; detail: HTMLElement; panel: HTMLElement;
@@ -31,6 +57,7 @@ export class Instructor {
         <aside class="card course-list" aria-label="Your courses">
           <h2>Courses</h2>
           <ul class="clist"></ul>
+          <p class="hint lms-courses" hidden>Your courses come from your LMS: start the lab from a course's link there.</p>
           <form class="new-course" novalidate aria-label="Create a course">
             <div class="field"><label for="new-course-name">New course</label><input id="new-course-name" name="name" autocomplete="off" placeholder="e.g. Control Lab 2027-1"></div>
             <button type="submit">Create course</button>
@@ -54,8 +81,15 @@ export class Instructor {
 
   async load() {
     this.els.error.textContent = '';
+    if (this.me === undefined) {
+      // a student account that is staff of LMS courses cannot create courses (403): no form
+      this.me = await api<User>('GET', '/api/me').catch(() => null);
+      const lmsOnly = this.me?.role === 'student';
+      find(this.root, 'form.new-course', HTMLElement).hidden = lmsOnly;
+      find(this.root, '.lms-courses', HTMLElement).hidden = !lmsOnly;
+    }
     try {
-      this.courses = (await api<{ courses: Course[] }>('GET', '/api/courses')).courses;
+      this.courses = staffOnly((await api<{ courses: StaffCourse[] }>('GET', '/api/courses')).courses);
     } catch (e) {
       this.els.error.textContent = `Could not load the courses: ${(e as Error).message}`;
       return;
@@ -72,7 +106,7 @@ export class Instructor {
       const li = el('li');
       const b = el('button', { type: 'button', class: 'course-btn' });
       b.dataset.courseId = String(c.id);
-      b.innerHTML = `<b>${esc(c.name)}</b><span class="hint">${c.student_count} student${c.student_count === 1 ? '' : 's'}${c.instructor ? ` · ${esc(c.instructor)}` : ''}</span>`;
+      b.innerHTML = `<b>${esc(c.name)}</b><span class="hint">${c.student_count} student${c.student_count === 1 ? '' : 's'}${c.instructor_name ?? c.instructor ? ` · ${esc(c.instructor_name ?? c.instructor)}` : ''}</span>`;
       if (this.course?.id === c.id) b.setAttribute('aria-current', 'true');
       b.addEventListener('click', () => void this.openCourse(c.id, true));
       li.append(b);
@@ -86,7 +120,7 @@ export class Instructor {
     this.els.ncError.textContent = '';
     if (!name) { this.els.ncError.textContent = 'Give the course a name.'; input.focus(); return; }
     try {
-      const c = await api<Course>('POST', '/api/courses', { name });
+      const c = await api<StaffCourse>('POST', '/api/courses', { name });
       input.value = '';
       this.course = c;
       await this.load();
@@ -101,12 +135,13 @@ export class Instructor {
     window.clearTimeout(this.pollTimer);
     this.els.panel.hidden = true;
     this.els.panel.replaceChildren();
+    delete this.els.panel.dataset.view;
   }
 
   async openCourse(id: number, closePanel: boolean) {
-    let c: Course;
+    let c: StaffCourse;
     try {
-      [c, this.assignments] = await Promise.all([api<Course>('GET', `/api/courses/${id}`),
+      [c, this.assignments] = await Promise.all([api<StaffCourse>('GET', `/api/courses/${id}`),
         api<{ assignments: Assignment[] }>('GET', `/api/courses/${id}/assignments`).then((r) => r.assignments)]);
     } catch (e) {
       this.els.error.textContent = `Could not open the course: ${(e as Error).message}`;
@@ -119,36 +154,49 @@ export class Instructor {
     const d = this.els.detail;
     d.hidden = false;
     d.dataset.courseId = String(c.id);
+    const assistant = c.my_role === 'assistant';
+    const lms = c.lms ?? null;
+    d.dataset.myRole = c.my_role ?? '';
+    d.dataset.lms = lms ? '1' : '';
     d.innerHTML = `
       <div class="card course-head">
         <h2 tabindex="-1">${esc(c.name)}</h2>
-        <div class="join-code">Join code <code data-testid="join-code">${esc(c.join_code ?? '')}</code> <button type="button" class="rotate">New code</button>
-          <span class="hint">students join with it under Courses; a new code stops the old one working</span></div>
+        <div class="join-code">Join code <code data-testid="join-code">${esc(c.join_code ?? '')}</code>${assistant ? '' : ' <button type="button" class="rotate">New code</button>'}
+          <span class="hint">students join with it under Courses${assistant ? '' : '; a new code stops the old one working'}</span></div>
+        ${assistant ? `<p class="hint role-hint" data-testid="assistant-hint">${esc(ASSISTANT_HINT)}</p>` : ''}
+        ${lms ? `<div class="lms-link" data-testid="lms-link">
+          <p>Linked to LMS course <b>${esc(lms.title || '(untitled)')}</b><span class="hint"> · ${lms.roster_sync ? 'roster from the LMS' : 'the LMS offers no roster'} · ${lms.grade_sync ? 'grades sent to the LMS' : 'the LMS takes no grades'}</span></p>
+          ${lms.roster_sync ? `<div class="sync-row"><button type="button" class="roster-sync"${assistant ? ' disabled aria-describedby="sync-hint"' : ''}>Sync roster from the LMS</button>
+            ${assistant ? '<span class="hint" id="sync-hint">only an instructor of the course syncs its roster</span>' : '<span class="hint">enrols the LMS course\'s learners here and drops those no longer there</span>'}</div>
+          <div class="sync-msg" role="status"></div><div class="form-error sync-error" role="alert"></div>` : ''}
+        </div>` : ''}
       </div>
       <div class="course-grid">
         <section class="card students" aria-label="Students">
           <h3>Students (${c.students?.length ?? c.student_count})</h3>
           <table class="runs stud"><thead><tr><th scope="col">user</th><th scope="col"><span class="sr-only">actions</span></th></tr></thead><tbody></tbody></table>
-          <form class="enrol" novalidate>
+          ${c.lms && !assistant ? '<p class="hint">Students of the LMS course come with its roster (Sync) or their first launch; the lab enrols nobody by name here. A join code still works.</p>' : ''}
+          <form class="enrol" novalidate${assistant || c.lms ? ' hidden' : ''}>
             <div class="field"><label for="enrol-names">Enrol by user name</label><textarea id="enrol-names" name="usernames" rows="3" placeholder="one per line, or separated by commas"></textarea></div>
             <button type="submit">Enrol</button> <span class="enrol-msg" role="status"></span>
           </form>
         </section>
         <section class="card assigns" aria-label="Assignments">
-          <div class="detail-head"><h3>Assignments</h3><button type="button" class="primary new-assignment">New assignment</button></div>
+          <div class="detail-head"><h3>Assignments</h3>${assistant ? '' : '<button type="button" class="primary new-assignment">New assignment</button>'}</div>
           <table class="runs alist"><thead><tr><th scope="col">title</th><th scope="col">rig</th><th scope="col">deadline</th><th scope="col" class="num">attempts</th>
             <th scope="col" class="num">points</th><th scope="col"><span class="sr-only">actions</span></th></tr></thead><tbody></tbody></table>
         </section>
       </div>`;
-    find(d, '.rotate', HTMLElement).addEventListener('click', () => void this.rotateCode());
+    d.querySelector('.rotate')?.addEventListener('click', () => void this.rotateCode());
     find(d, 'form.enrol', HTMLElement).addEventListener('submit', (e) => { e.preventDefault(); void this.enrol(); });
-    find(d, '.new-assignment', HTMLElement).addEventListener('click', () => this.edit(null));
+    d.querySelector('.new-assignment')?.addEventListener('click', () => this.edit(null));
+    d.querySelector('.roster-sync')?.addEventListener('click', () => void this.syncRoster());
     const stb = find(d, '.stud tbody', HTMLElement);
     if (!c.students?.length) stb.append(Object.assign(el('tr'), { innerHTML: '<td colspan="2" class="empty">No students yet: enrol them below or give them the join code.</td>' }));
     for (const s of c.students ?? []) {
       const tr = el('tr');
       tr.dataset.student = s.username;
-      tr.append(el('td', {}, s.username));
+      tr.append(Object.assign(el('td', { class: 'who-cell' }), { innerHTML: studentCell(s) }));
       const td = el('td', { class: 'acts' });
       const runs = el('button', { type: 'button' }, 'Runs');
       runs.setAttribute('aria-label', `Runs of ${s.username}`);
@@ -156,7 +204,8 @@ export class Instructor {
       const rm = el('button', { type: 'button', class: 'danger' }, 'Remove');
       rm.setAttribute('aria-label', `Remove ${s.username} from the course`);
       rm.addEventListener('click', () => void this.unenrol(s));
-      td.append(runs, rm);
+      td.append(runs);
+      if (!assistant) td.append(rm);
       tr.append(td);
       stb.append(tr);
     }
@@ -174,16 +223,59 @@ export class Instructor {
       const subs = el('button', { type: 'button', class: 'primary' }, 'Submissions');
       subs.setAttribute('aria-label', `Submissions of ${a.title}`);
       subs.addEventListener('click', () => void this.submissions(a));
+      acts.append(subs);
+      if (lms?.grade_sync) {
+        const lg = el('button', { type: 'button', class: 'lms-grades' }, 'Grades in the LMS');
+        lg.setAttribute('aria-label', `Grades in the LMS of ${a.title}`);
+        lg.addEventListener('click', () => void this.lmsScores(a));
+        acts.append(lg);
+      }
+      if (assistant) { atb.append(tr); continue; }
       const ed = el('button', { type: 'button' }, 'Edit');
       ed.setAttribute('aria-label', `Edit ${a.title}`);
       ed.addEventListener('click', () => this.edit(a));
       const del = el('button', { type: 'button', class: 'danger' }, 'Delete');
       del.setAttribute('aria-label', `Delete ${a.title}`);
       del.addEventListener('click', () => void this.deleteAssignment(a));
-      acts.append(subs, ed, del);
+      acts.append(ed, del);
       atb.append(tr);
     }
     if (closePanel) find(d, 'h2', HTMLElement).focus();
+  }
+
+  // ---------- the LMS (LTI: roster sync) ----------
+
+  /** POST /api/courses/{id}/roster/sync, then the course afresh with what changed. */
+  private async syncRoster() {
+    if (!this.course) return;
+    const course = this.course;
+    const d = this.els.detail;
+    const btn = find(d, '.roster-sync', HTMLButtonElement);
+    const before = new Map((course.students ?? []).map((s) => [s.username, s.display_name ?? null]));
+    find(d, '.sync-error', HTMLElement).textContent = '';
+    find(d, '.sync-msg', HTMLElement).textContent = 'Asking the LMS for the roster…';
+    btn.disabled = true;
+    let r: RosterSync;
+    try {
+      r = await api<RosterSync>('POST', `/api/courses/${course.id}/roster/sync`);
+    } catch (e) {
+      btn.disabled = false;
+      find(d, '.sync-msg', HTMLElement).textContent = '';
+      const status = e instanceof ApiError ? e.status : 0;
+      find(d, '.sync-error', HTMLElement).textContent = status === 502
+        ? `The LMS did not give the roster: ${(e as Error).message}. Nothing changed; try again later.`
+        : `Roster not synced: ${(e as Error).message}`;
+      return;
+    }
+    await this.openCourse(course.id, false);
+    void this.refreshCounts();
+    const dropped = (r.dropped_users ?? []).map((u) => (before.get(u) ? `${before.get(u)} (${u})` : u));
+    const msg = find(this.els.detail, '.sync-msg', HTMLElement);
+    msg.dataset.enrolled = String(r.enrolled);
+    msg.innerHTML = `Roster synced from the LMS (${plural(r.members, 'member')}): `
+      + `<span data-testid="sync-enrolled">enrolled ${r.enrolled}</span> · already enrolled ${r.already_enrolled} · staff ${r.staff} · dropped ${r.dropped}`
+      + `${dropped.length ? `: ${esc(dropped.join(', '))}` : ''}.`;
+    msg.className = 'sync-msg ok';
   }
 
   private async rotateCode() {
@@ -454,6 +546,91 @@ export class Instructor {
       btn.disabled = false;
     }
     await this.loadSubs(a);
+  }
+
+  // ---------- each score's delivery to the LMS (LTI Assignment and Grade Services) ----------
+
+  private async lmsScores(a: Assignment, note = '') {
+    const p = this.showPanel();
+    p.dataset.assignmentId = String(a.id);
+    p.dataset.view = 'lms-scores';
+    p.innerHTML = `
+      <div class="card lms-scores">
+        <div class="detail-head"><h3 tabindex="-1">Grades in the LMS · ${esc(a.title)}</h3>
+          <div class="downloads">
+            <button type="button" class="refresh">Refresh</button>
+            <button type="button" class="resend">Send all scores again</button>
+            <button type="button" class="close">Close</button>
+          </div></div>
+        <p class="hint">Each grade, regrade and override sends the student's score to the LMS's gradebook (${esc(this.course?.lms?.title ?? 'the LMS course')}); a score the LMS does not take stays here and is tried again.
+          “Send all scores again” sends every enrolled student's current score.</p>
+        <p class="note ok scores-note" role="status">${esc(note)}</p>
+        <div class="table-wrap"><table class="runs scores" aria-label="Scores sent to the LMS"><thead><tr>
+          <th scope="col">student</th><th scope="col" class="num">points</th><th scope="col">state</th><th scope="col" class="num">attempts</th>
+          <th scope="col">made</th><th scope="col">sent / next attempt</th><th scope="col">last error</th>
+        </tr></thead><tbody><tr><td colspan="7" class="empty">Loading…</td></tr></tbody></table></div>
+        <div class="form-error scores-error" role="alert"></div>
+      </div>`;
+    find(p, '.close', HTMLElement).addEventListener('click', () => this.closePanel());
+    find(p, '.refresh', HTMLElement).addEventListener('click', () => void this.loadScores(a));
+    find(p, '.resend', HTMLElement).addEventListener('click', () => void this.resendScores(a));
+    find(p, 'h3', HTMLElement).focus();
+    await this.loadScores(a);
+  }
+
+  private async loadScores(a: Assignment) {
+    const p = this.els.panel;
+    const err = p.querySelector<HTMLElement>('.scores-error');
+    if (!err) return;
+    window.clearTimeout(this.pollTimer);
+    let scores: ScoreDelivery[];
+    try {
+      scores = (await api<{ scores: ScoreDelivery[] }>('GET', `/api/assignments/${a.id}/scores`)).scores ?? [];
+    } catch (e) {
+      err.textContent = `Could not load the scores: ${(e as Error).message}`;
+      return;
+    }
+    if (p.dataset.assignmentId !== String(a.id) || p.dataset.view !== 'lms-scores' || p.hidden) return;
+    err.textContent = '';
+    const names = new Map((this.course?.students ?? []).map((s) => [s.id, s]));
+    const tb = find(p, 'table.scores tbody', HTMLElement);
+    tb.replaceChildren();
+    if (!scores.length) tb.append(Object.assign(el('tr'), { innerHTML: '<td colspan="7" class="empty">No score sent yet: a student\'s first graded submission sends one.</td>' }));
+    for (const o of scores) {
+      const tr = el('tr', { class: `score ${o.state}` });
+      tr.dataset.scoreId = String(o.id);
+      tr.dataset.state = o.state;
+      const st = names.get(o.student_id) ?? { id: o.student_id, username: o.student || `user #${o.student_id}` };
+      const sc = o.score ?? {};
+      const next = o.state === 'pending' ? (o.next_attempt_at_ms ? `next attempt ${when(o.next_attempt_at_ms)}` : 'next attempt soon') : '';
+      tr.innerHTML = `<td class="who-cell">${studentCell(st)}</td><td class="num">${esc(pointsText(sc.scoreGiven, sc.scoreMaximum))}</td>
+        <td class="st ${esc(o.state)}">${esc(STATE_TEXT[o.state] ?? o.state)}${sc.gradingProgress && sc.gradingProgress !== 'FullyGraded' ? ` <span class="hint">${esc(sc.gradingProgress)}</span>` : ''}</td>
+        <td class="num">${o.attempts}</td><td>${esc(when(o.created_at_ms))}</td>
+        <td>${o.sent_at_ms ? esc(when(o.sent_at_ms)) : esc(next)}</td><td class="why">${esc(o.last_error ?? '')}</td>`;
+      tb.append(tr);
+    }
+    if (scores.some((o) => o.state === 'pending')) this.pollTimer = window.setTimeout(() => void this.loadScores(a), 2000);
+  }
+
+  private async resendScores(a: Assignment) {
+    const p = this.els.panel;
+    const btn = find(p, '.resend', HTMLButtonElement);
+    const note = find(p, '.scores-note', HTMLElement);
+    const err = find(p, '.scores-error', HTMLElement);
+    note.textContent = '';
+    err.textContent = '';
+    btn.disabled = true;
+    let r: { queued: number };
+    try {
+      r = await api<{ queued: number }>('POST', `/api/assignments/${a.id}/scores/resend`);
+    } catch (e) {
+      err.textContent = e instanceof ApiError && e.status === 503 ? `Not sent: ${(e as Error).message}.` : `Not sent: ${(e as Error).message}`;
+      return;
+    } finally {
+      btn.disabled = false;
+    }
+    note.textContent = r.queued ? `${plural(r.queued, 'score')} on the way to the LMS.` : 'No score to send: no enrolled student has a grade yet.';
+    await this.loadScores(a);
   }
 
   // ---------- a student's runs ----------
