@@ -123,6 +123,7 @@ App::App(Store& store, SessionManager& sessions, const ServerOptions& options, S
   lab_->device_key = store.server_secret("device_cookie", 32);
   HttpClientOptions http;
   http.insecure_hosts = split_list(options_.lti_insecure_platform_hosts);
+  http.private_hosts = split_list(options_.lti_private_hosts);
   lti_ = std::make_unique<LtiTool>(store, options_, std::make_shared<BeastHttpClient>(http));
   lab_->lti = lti_.get();
   try {

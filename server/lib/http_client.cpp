@@ -149,8 +149,19 @@ IncomingResponse BeastHttpClient::send(const OutgoingRequest& req) {
       });
     });
   };
-  resolver.async_resolve(t.host, t.port, [&](beast::error_code ec, tcp::resolver::results_type endpoints) {
+  const bool private_allowed =
+      std::find(options_.insecure_hosts.begin(), options_.insecure_hosts.end(), t.host) != options_.insecure_hosts.end() ||
+      std::find(options_.private_hosts.begin(), options_.private_hosts.end(), t.host) != options_.private_hosts.end();
+  std::vector<tcp::endpoint> endpoints;
+  resolver.async_resolve(t.host, t.port, [&](beast::error_code ec, tcp::resolver::results_type found) {
     if (ec) return fail(ec, "resolving the host");
+    for (const auto& e : found)
+      if (private_allowed || !non_public_address(e.endpoint().address())) endpoints.push_back(e.endpoint());
+    if (endpoints.empty()) {
+      failure = "the host resolves only to loopback, private or link-local addresses, which the lab does not reach "
+                "for a host not listed in lti_private_hosts";
+      return;
+    }
     if (!t.tls) {
       plain.expires_after(options_.timeout);
       plain.async_connect(endpoints, [&](beast::error_code ec2, const tcp::endpoint&) {
@@ -246,6 +257,20 @@ std::string body_excerpt(const std::string& body, std::size_t max) {
   if (first == std::string::npos) return "(no text)";
   const auto last = body.find_last_not_of(" \t\r\n");
   return config::excerpt(body.substr(first, last - first + 1), max);
+}
+
+bool non_public_address(const boost::asio::ip::address& a) {
+  if (a.is_v6()) {
+    const auto v6 = a.to_v6();
+    if (v6.is_v4_mapped()) return non_public_address(boost::asio::ip::make_address_v4(boost::asio::ip::v4_mapped, v6));
+    const auto b = v6.to_bytes();
+    return v6.is_loopback() || v6.is_unspecified() || v6.is_link_local() || v6.is_site_local() || v6.is_multicast() ||
+           (b[0] & 0xfe) == 0xfc;   // fc00::/7, unique local
+  }
+  const auto v4 = a.to_v4().to_uint();
+  auto in = [&](std::uint32_t net, int bits) { return (v4 >> (32 - bits)) == (net >> (32 - bits)); };
+  return in(0x00000000, 8) || in(0x0a000000, 8) || in(0x7f000000, 8) || in(0xa9fe0000, 16) || in(0xac100000, 12) ||
+         in(0xc0a80000, 16) || in(0x64400000, 10) || in(0xe0000000, 4) || in(0xf0000000, 4);
 }
 
 }  // namespace maglev::server

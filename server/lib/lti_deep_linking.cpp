@@ -33,6 +33,13 @@ bool accepts(const json& settings, const char* key, const std::string& value) {
   return std::any_of(list.begin(), list.end(), [&](const json& v) { return v.is_string() && v == value; });
 }
 
+constexpr std::size_t kMaxSettingsBytes = 8192;   // what is kept of a request (its data included)
+constexpr int kMaxPendingPerUser = 20;             // an instructor's requests waiting at once
+
+bool flag(const json& settings, const char* key, bool absent) {
+  return settings.contains(key) && settings[key].is_boolean() ? settings[key].get<bool>() : absent;
+}
+
 std::optional<std::int64_t> id_of(const json& v) {
   std::string text;
   if (v.is_string()) text = v.get<std::string>();
@@ -49,12 +56,21 @@ std::string LtiTool::begin_deep_link(const LtiLaunch& l, const LtiSignIn& who, s
     throw LtiError("only an instructor of the course adds lab activities to it (this launch's roles give no instructor role)");
   if (!who.course_id) throw LtiError("add the lab activity from inside a course: this request came with no course (context)");
   const json& s = l.deep_linking_settings;
+  if (!s.is_object()) throw LtiError("the deep linking settings are not an object");
   if (!accepts(s, "accept_types", "ltiResourceLink"))
     throw LtiError("the LMS does not accept an LTI resource link here (accept_types), and that is what the lab adds");
+  for (const char* key : {"accept_lineitem", "accept_multiple", "auto_create"})
+    if (s.contains(key) && !s[key].is_boolean()) throw LtiError(std::string("the deep linking settings' ") + key + " is not true or false");
+  if (s.contains("title") && !s["title"].is_string()) throw LtiError("the deep linking settings' title is not a text");
+  if (s.dump().size() > kMaxSettingsBytes)
+    throw LtiError("the deep linking settings are longer than " + std::to_string(kMaxSettingsBytes) + " bytes");
   const std::string return_url = s.value("deep_link_return_url", "");
   if (const std::string why = check_outgoing_url(return_url, split_list(options_.lti_insecure_platform_hosts)); !why.empty())
     throw LtiError("the deep linking request's return URL is refused: " + why);
+  if (url_origin(return_url).empty())
+    throw LtiError("the deep linking request's return URL has a host a page cannot post to");
   store_.lti().purge_deep_links(now_ms);
+  store_.lti().trim_deep_links(who.user_id, kMaxPendingPerUser - 1);
   const std::string token = new_token();
   LtiDeepLink d;
   d.token_hash = token_hash(token);
@@ -85,7 +101,7 @@ LtiTool::DeepLinkAnswer LtiTool::answer_deep_link(const LtiDeepLink& d, const As
                  {"title", a->title},
                  {"url", tool_base + "/"},
                  {"custom", {{kAssignmentParameter, std::to_string(a->id)}}}};
-    if (s.value("accept_lineitem", true))
+    if (flag(s, "accept_lineitem", true) && a->max_points > 0)   // AGS: scoreMaximum > 0
       item["lineItem"] = {{"scoreMaximum", a->max_points}, {"label", a->title}, {"resourceId", tag}, {"tag", tag}};
     items.push_back(std::move(item));
     out.message = "The lab assignment \u201c" + a->title + "\u201d was added.";
@@ -118,7 +134,10 @@ std::optional<std::int64_t> LtiTool::launch_assignment(const LtiLaunch& l, std::
   const auto a = store_.courses().get_assignment(*id);
   if (!a || a->course_id != course_id) return std::nullopt;   // another course's: the launch opens its own course
   if (!l.resource_link_id.empty()) store_.lti().save_resource_link(l.platform_id, l.resource_link_id, a->id);
-  if (l.lineitem_url) store_.lti().save_line_item(a->id, l.platform_id, *l.lineitem_url);
+  // The LMS's column for the link, unless the assignment has one in that LMS already (made by the
+  // lab by its tag, or an earlier link's): one column per assignment, not the latest link's.
+  if (l.lineitem_url && !store_.lti().line_item(a->id, l.platform_id))
+    store_.lti().save_line_item(a->id, l.platform_id, *l.lineitem_url);
   return a->id;
 }
 

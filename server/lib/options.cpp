@@ -122,6 +122,7 @@ const std::vector<Field>& fields() {
       STR_FIELD(public_url, "the lab's address as browsers and LMSs reach it (https://lab.example.edu): LTI redirect and launch URLs; empty: from each request's Host"),
       REAL_FIELD(lti_key_lead_s, 0.0, 30 * 86400.0, "LTI: a new tool key is published this long before it signs, s (platforms cache keys)"),
       STR_FIELD(lti_insecure_platform_hosts, "LTI: comma-separated hosts whose platform URLs may be plain http (test LMSs on loopback); empty: https only"),
+      STR_FIELD(lti_private_hosts, "LTI: comma-separated hosts the lab may reach at loopback, private or link-local addresses (an LMS in the campus network); others are refused"),
       STR_FIELD(password_cost, "argon2id cost: interactive, moderate, or minimal (tests only)"),
       Field{{"demo_accounts", "create a demo instructor and student on an empty database", "true"},
             [](ServerOptions& o, const std::string& v) { o.demo_accounts = to_bool("demo_accounts", v); },

@@ -352,6 +352,15 @@ class SqliteLtiStore final : public LtiStore {
     });
   }
 
+  void trim_deep_links(std::int64_t user_id, int keep) override {
+    guarded("trim_deep_links", [&] {
+      writer_.lock()->run(
+          "DELETE FROM lti_deep_links WHERE user_id = ? AND token_hash NOT IN (SELECT token_hash FROM lti_deep_links "
+          "WHERE user_id = ? ORDER BY created_at_ms DESC LIMIT ?)",
+          user_id, user_id, static_cast<std::int64_t>(keep));
+    });
+  }
+
   std::optional<std::int64_t> resource_link_assignment(std::int64_t platform_id, const std::string& resource_link_id) override {
     return guarded("resource_link_assignment", [&] {
       return reader_.lock()->first(

@@ -59,3 +59,40 @@ TEST(HttpClient, AHeaderWithALineBreakIsNotSent) {
   EXPECT_THROW(client.send({"GET", "http://127.0.0.1:9/x", {{"Authorization", "Bearer a\r\nX-Evil: 1"}}, ""}),
                HttpClientError);
 }
+
+// SSRF: a URL from outside (an LMS announces its service URLs in every launch) must not aim the
+// lab at its own network. A host that resolves only to non-public addresses is refused before
+// anything is sent, unless an operator listed it.
+TEST(HttpClient, AHostOnAPrivateAddressIsRefusedUnlessListed) {
+  using boost::asio::ip::make_address;
+  for (const char* a : {"127.0.0.1", "10.1.2.3", "172.20.0.5", "192.168.1.1", "169.254.169.254", "100.64.0.1", "0.0.0.0",
+                        "224.0.0.1", "::1", "fe80::1", "fd00::5", "::ffff:10.0.0.1", "::"})
+    EXPECT_TRUE(non_public_address(make_address(a))) << a;
+  for (const char* a : {"8.8.8.8", "172.32.0.1", "100.128.0.1", "193.146.1.1", "2001:db8::1", "::ffff:8.8.4.4"})
+    EXPECT_FALSE(non_public_address(make_address(a))) << a;
+
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor acceptor(io, {make_address("127.0.0.1"), 0});
+  const std::string url = "https://localhost:" + std::to_string(acceptor.local_endpoint().port()) + "/nrps";
+  HttpClientOptions o;
+  o.timeout = std::chrono::milliseconds(2000);
+  BeastHttpClient client(o);
+  try {
+    client.send({"GET", url, {}, ""});
+    ADD_FAILURE() << "sent to localhost";
+  } catch (const HttpClientError& e) {
+    EXPECT_NE(std::string(e.what()).find("lti_private_hosts"), std::string::npos) << e.what();
+  }
+  acceptor.non_blocking(true);
+  boost::system::error_code ec;
+  acceptor.accept(ec);
+  EXPECT_EQ(ec, boost::asio::error::would_block) << "nothing connected";
+  // listed: it gets through to the connection (and then fails the TLS handshake with this acceptor)
+  o.private_hosts = {"localhost"};
+  BeastHttpClient listed(o);
+  try {
+    listed.send({"GET", url, {}, ""});
+  } catch (const HttpClientError& e) {
+    EXPECT_EQ(std::string(e.what()).find("lti_private_hosts"), std::string::npos) << e.what();
+  }
+}

@@ -305,6 +305,17 @@ TEST(LtiDeepLinking, TheAnswerIsSignedForThePlatformAndALaterLaunchFindsTheAssig
   plain.deep_linking_settings["deep_link_return_url"] = "http://lms.example/dl";
   EXPECT_THROW(tool.begin_deep_link(plain, who, t0), LtiError);
   EXPECT_THROW(tool.begin_deep_link(l, LtiSignIn{prof, 0, LaunchRole::instructor, false}, t0), LtiError) << "no course";
+  LtiLaunch odd = l;
+  odd.deep_linking_settings["accept_lineitem"] = "false";
+  EXPECT_THROW(tool.begin_deep_link(odd, who, t0), LtiError) << "a flag that is not a boolean";
+  odd = l;
+  odd.deep_linking_settings["data"] = std::string(9000, 'x');
+  EXPECT_THROW(tool.begin_deep_link(odd, who, t0), LtiError) << "bounded";
+  // an instructor's pending requests are bounded: the oldest go
+  std::vector<std::string> tokens;
+  for (int i = 0; i < 25; ++i) tokens.push_back(tool.begin_deep_link(l, who, t0 + i));
+  EXPECT_FALSE(store->lti().find_deep_link(token_hash(tokens.front()), t0 + 100));
+  EXPECT_TRUE(store->lti().find_deep_link(token_hash(tokens.back()), t0 + 100));
 
   // the link's launches
   LtiLaunch launch;
@@ -318,6 +329,14 @@ TEST(LtiDeepLinking, TheAnswerIsSignedForThePlatformAndALaterLaunchFindsTheAssig
   launch.custom = nullptr;
   launch.lineitem_url.reset();
   EXPECT_EQ(tool.launch_assignment(launch, course), aid) << "the link was recorded";
+  launch.resource_link_id = "rl-11";   // a second link to the same assignment keeps the first column
+  launch.custom = {{kAssignmentParameter, std::to_string(aid)}};
+  launch.lineitem_url = "https://lms.example/ags/lineitems/5";
+  EXPECT_EQ(tool.launch_assignment(launch, course), aid);
+  EXPECT_EQ(store->lti().line_item(aid, p.id), "https://lms.example/ags/lineitems/4");
+  launch.resource_link_id = "rl-9";
+  launch.custom = nullptr;
+  launch.lineitem_url.reset();
   EXPECT_EQ(tool.launch_assignment(launch, other), std::nullopt) << "not in that course";
   launch.resource_link_id = "rl-10";
   launch.custom = {{kAssignmentParameter, std::to_string(foreign)}};

@@ -131,7 +131,9 @@ async function route() {
   }
   if (view === 'deep-link' && arg && picker) {
     show('deeplink');
-    return picker.open(decodeURIComponent(arg));
+    let token = arg;
+    try { token = decodeURIComponent(arg); } catch { /* a malformed escape: the server says it is no request */ }
+    return picker.open(token);
   }
   const t = TABS.includes(view as View) && !find(document, `.tab[data-tab="${view}"]`, HTMLButtonElement).hidden ? view as View : 'bench';
   show(t);

@@ -132,7 +132,9 @@ Answer launch(Lab& lab, Call& call) {
   // In the LMS's iframe (the browser says so: Sec-Fetch-Dest) the session cookie must be one the
   // browser keeps for a framed page (auth_routes.cpp); in a window of its own, the usual one.
   const auto dest = call.req.find("Sec-Fetch-Dest");
-  const bool framed = dest != call.req.end() && (dest->value() == "iframe" || dest->value() == "frame");
+  const auto site = call.req.find("Sec-Fetch-Site");
+  const bool framed = dest != call.req.end() && (dest->value() == "iframe" || dest->value() == "frame") &&
+                      site != call.req.end() && site->value() == "cross-site";
   res.insert(http::field::set_cookie, browser_session_cookie(lab, *user, call.client.secure, framed, now));
   res.insert(http::field::set_cookie, LtiTool::state_cookie_name(state) + "=; Path=/lti/; HttpOnly; Secure; SameSite=None; Partitioned; Max-Age=0");
   return res;
@@ -166,7 +168,7 @@ Answer get_deep_link(Lab& lab, Call& call) {
                       {"platform", platform ? platform->name : std::string()},
                       {"return_origin", url_origin(s.value("deep_link_return_url", ""))},
                       {"title", s.contains("title") && s["title"].is_string() ? s["title"] : json(nullptr)},
-                      {"accept_lineitem", s.value("accept_lineitem", true)},
+                      {"accept_lineitem", !s.contains("accept_lineitem") || s["accept_lineitem"] != false},
                       {"expires_at_ms", d.expires_at_ms}});
 }
 
@@ -200,7 +202,17 @@ Answer answer_deep_link(Lab& lab, Call& call) {
   auto& t = tool(lab);
   const auto now = unix_ms();
   const std::string token = call.params.at("token");
-  const LtiDeepLink d = deep_link_of(lab, call, token, now);
+  std::optional<LtiDeepLink> found;
+  try {
+    found = deep_link_of(lab, call, token, now);
+  } catch (const HttpError& e) {   // the browser navigated here: a page, not JSON
+    return page(call, e.status, "No such request of your LMS", e.message);
+  }
+  const LtiDeepLink& d = *found;
+  const auto course = lab.store.courses().get_course(d.course_id);
+  if (!course || staff_role(lab.store.courses(), call.need_user(), *course) != CourseRole::instructor)
+    return page(call, http::status::forbidden, "Only an instructor of the course adds lab activities",
+                "You are no longer an instructor of this course.");
   const auto f = fields(call);
   std::optional<AssignmentRecord> a;
   if (!f.count("cancel")) {
@@ -212,12 +224,18 @@ Answer answer_deep_link(Lab& lab, Call& call) {
       return page(call, http::status::not_found, "No such assignment in this course",
                   "The assignment " + config::excerpt(it->second, 20) + " is not one of this course's: go back and pick one of the list.");
   }
-  if (!lab.store.lti().take_deep_link(token_hash(token))) throw HttpError{http::status::not_found, "this deep linking request was answered already"};
+  // Signed and built first (nothing is changed by that), then the request is taken: what fails
+  // leaves it waiting for another try; of two posts at once, one answers.
+  Response res;
   try {
-    return post_back_page(call, t.answer_deep_link(d, a ? &*a : nullptr, tool_base(lab, call), now));
+    res = post_back_page(call, t.answer_deep_link(d, a ? &*a : nullptr, tool_base(lab, call), now));
   } catch (const LtiError& e) {
     return page(call, http::status::bad_gateway, "The lab could not answer your LMS", e.what());
   }
+  if (!lab.store.lti().take_deep_link(token_hash(token)))
+    return page(call, http::status::not_found, "This request was answered already",
+                "The LMS has had the lab's answer to this request; add the activity from the LMS again for another.");
+  return res;
 }
 
 // ---------------------------------------------------------------- registration (admin)

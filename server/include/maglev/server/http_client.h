@@ -6,6 +6,8 @@
 // the operator listed (a test LMS on loopback).
 #pragma once
 
+#include <boost/asio/ip/address.hpp>
+
 #include <chrono>
 #include <map>
 #include <stdexcept>
@@ -46,7 +48,11 @@ class HttpClient {
 struct HttpClientOptions {
   std::chrono::milliseconds timeout{10000};
   std::size_t max_body_bytes = 4 << 20;
-  std::vector<std::string> insecure_hosts;   // hosts where http:// is allowed
+  std::vector<std::string> insecure_hosts;   // hosts where http:// is allowed (and private addresses)
+  // Hosts that may resolve to a loopback, private, link-local or otherwise non-public address (an
+  // LMS in the campus network). Any other host that resolves only to such addresses is refused,
+  // so that a URL an LMS announces cannot aim the lab at its own network (SSRF).
+  std::vector<std::string> private_hosts;
   std::string user_agent = "maglev-lab";
 };
 
@@ -64,6 +70,11 @@ class BeastHttpClient final : public HttpClient {
 // Whether `url` may be reached: "" or why not (not an absolute http(s) URL, user information in
 // it, or plain http to a host not in `insecure_hosts`).
 std::string check_outgoing_url(const std::string& url, const std::vector<std::string>& insecure_hosts);
+
+// Whether an address is one a URL from outside must not reach: loopback, private (RFC 1918,
+// RFC 4193), link-local, shared (RFC 6598), unspecified, multicast, broadcast, or an IPv4-mapped
+// IPv6 address of one of those.
+bool non_public_address(const boost::asio::ip::address& address);
 
 // scheme://host[:port] of an absolute http(s) URL, lower-case, for a CSP source list; "" when it
 // is not one or its host holds anything but letters, digits, '.', '-', ':', '[' and ']'.

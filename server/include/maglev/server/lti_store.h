@@ -152,6 +152,7 @@ class LtiStore {
   virtual std::optional<LtiDeepLink> find_deep_link(const std::string& token_hash, std::int64_t now_ms) = 0;
   virtual bool take_deep_link(const std::string& token_hash) = 0;
   virtual int purge_deep_links(std::int64_t now_ms) = 0;
+  virtual void trim_deep_links(std::int64_t user_id, int keep) = 0;   // the user's newest `keep` stay
   virtual std::optional<std::int64_t> resource_link_assignment(std::int64_t platform_id, const std::string& resource_link_id) = 0;
   virtual void save_resource_link(std::int64_t platform_id, const std::string& resource_link_id, std::int64_t assignment_id) = 0;
 };

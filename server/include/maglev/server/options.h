@@ -63,6 +63,7 @@ struct ServerOptions {
   std::string public_url;                  // https://lab.example.edu (LTI); empty: the request's Host
   double lti_key_lead_s = 3600.0;          // a new LTI tool key is published this long before it signs
   std::string lti_insecure_platform_hosts; // hosts whose LTI platform URLs may be http (tests)
+  std::string lti_private_hosts;           // hosts the LTI tool may reach at non-public addresses
   std::string password_cost = "interactive";   // interactive | moderate | minimal (tests only)
   bool demo_accounts = true;               // create a demo instructor and student on an empty database
   double token_lifetime_s = 7 * 24 * 3600.0;
