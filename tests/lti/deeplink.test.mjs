@@ -15,7 +15,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 
-import { adminToken, registrationOf, startLab } from './lab_server.mjs';
+import { adminToken, LAB1_SPEC as spec, registrationOf, startLab, until } from './lab_server.mjs';
 import { startPlatform, ROLES } from './platform.mjs';
 
 const repo = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../..');
@@ -25,29 +25,10 @@ const bin = need('MAGLEV_LAB_BIN'), migrations = need('MAGLEV_MIGRATIONS'), webR
 const artifacts = process.env.ARTIFACTS_DIR || fs.mkdtempSync(path.join(os.tmpdir(), 'lti-artifacts-'));
 fs.mkdirSync(artifacts, { recursive: true });
 
-const spec = {
-  name: 'levitate from the floor', preset: 'cauca-lowcost', plant: { initial_state: { gap_m: 0.008 } },
-  reference: { type: 'constant', value_m: 0.005 }, duration_s: 2, allowed_controller_types: ['pd', 'pid'],
-  rubric: [
-    { metric: 'settling_time_s', comparison: 'at_most', bound: 1.0, points: 30 },
-    { metric: 'overshoot_pct', comparison: 'at_most', bound: 10, points: 20 },
-    { metric: 'steady_state_error_m', comparison: 'abs_at_most', bound: 1e-4, points: 50 },
-  ],
-  hidden_plants: [],
-};
 const context = { id: 'ctx-dl', label: 'MAG-DL', title: 'Maglev with deep links' };
 const PROF = { sub: 'prof-dl', name: 'Grace Hopper' };
 const ADA = { sub: 'ada-dl', name: 'Ada Lovelace' };
 
-async function until(what, pred, timeoutMs = 60000) {
-  const end = Date.now() + timeoutMs;
-  for (;;) {
-    const v = await pred();
-    if (v) return v;
-    if (Date.now() > end) throw new Error(`timed out waiting for ${what}`);
-    await new Promise((r) => setTimeout(r, 200));
-  }
-}
 
 let failures = 0, skipRest = false;
 async function check(name, f) {

@@ -11,22 +11,12 @@ import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import path from 'node:path';
 
-import { adminToken, registrationOf, startLab } from './lab_server.mjs';
+import { adminToken, LAB1_SPEC as spec, registrationOf, startLab, until } from './lab_server.mjs';
 import { startPlatform, ROLES } from './platform.mjs';
 
 const need = (n) => { const v = process.env[n]; if (!v) throw new Error(`set ${n}`); return v; };
 const bin = need('MAGLEV_LAB_BIN'), migrations = need('MAGLEV_MIGRATIONS'), source = need('MAGLEV_SOURCE_DIR');
 const controller = JSON.parse(fs.readFileSync(path.join(source, 'examples/cauca_pd_table4.json'), 'utf8')).controller;
-const spec = {
-  name: 'levitate from the floor', preset: 'cauca-lowcost', plant: { initial_state: { gap_m: 0.008 } },
-  reference: { type: 'constant', value_m: 0.005 }, duration_s: 3, allowed_controller_types: ['pd', 'pid'],
-  rubric: [
-    { metric: 'settling_time_s', comparison: 'at_most', bound: 1.0, points: 30 },
-    { metric: 'overshoot_pct', comparison: 'at_most', bound: 10, points: 20 },
-    { metric: 'steady_state_error_m', comparison: 'abs_at_most', bound: 1e-4, points: 50 },
-  ],
-  hidden_plants: [],
-};
 
 class Jar {
   constructor() { this.cookies = new Map(); }
@@ -55,15 +45,6 @@ async function launch(loginUrl) {
   assert.equal(r3.status, 303, await r3.text());
   jar.take(r3);
   return { jar, location: r3.headers.get('location') };
-}
-async function until(what, pred, timeoutMs = 90000) {
-  const end = Date.now() + timeoutMs;
-  for (;;) {
-    const v = await pred();
-    if (v) return v;
-    if (Date.now() > end) throw new Error(`timed out waiting for ${what}`);
-    await new Promise((r) => setTimeout(r, 200));
-  }
 }
 
 let failures = 0;

@@ -63,3 +63,26 @@ export const registrationOf = (platform) => ({
   name: 'Test LMS', issuer: platform.issuer, client_id: platform.clientId, auth_endpoint: platform.authUrl,
   token_endpoint: platform.tokenUrl, jwks_url: platform.jwksUrl, deployment_ids: [platform.deploymentId],
 });
+
+/** The grading spec of the LTI tests: the paper's PD design (examples/cauca_pd_table4.json) earns 100 of 100 on it. */
+export const LAB1_SPEC = Object.freeze({
+  name: 'levitate from the floor', preset: 'cauca-lowcost', plant: { initial_state: { gap_m: 0.008 } },
+  reference: { type: 'constant', value_m: 0.005 }, duration_s: 3, allowed_controller_types: ['pd', 'pid'],
+  rubric: [
+    { metric: 'settling_time_s', comparison: 'at_most', bound: 1.0, points: 30 },
+    { metric: 'overshoot_pct', comparison: 'at_most', bound: 10, points: 20 },
+    { metric: 'steady_state_error_m', comparison: 'abs_at_most', bound: 1e-4, points: 50 },
+  ],
+  hidden_plants: [],
+});
+
+/** The value of pred() once it is truthy (polled every 200 ms), or throws after timeoutMs. */
+export async function until(what, pred, timeoutMs = 90000) {
+  const end = Date.now() + timeoutMs;
+  for (;;) {
+    const v = await pred();
+    if (v) return v;
+    if (Date.now() > end) throw new Error(`timed out waiting for ${what}`);
+    await new Promise((r) => setTimeout(r, 200));
+  }
+}

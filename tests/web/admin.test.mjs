@@ -23,7 +23,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 
-import { ADMIN, adminToken, registrationOf, startLab } from '../lti/lab_server.mjs';
+import { ADMIN, adminToken, LAB1_SPEC as spec, registrationOf, startLab, until } from '../lti/lab_server.mjs';
 import { startPlatform, ROLES } from '../lti/platform.mjs';
 
 const repo = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../..');
@@ -33,16 +33,6 @@ const bin = need('MAGLEV_LAB_BIN'), migrations = need('MAGLEV_MIGRATIONS'), webR
 const artifacts = process.env.ARTIFACTS_DIR || fs.mkdtempSync(path.join(os.tmpdir(), 'admin-artifacts-'));
 fs.mkdirSync(artifacts, { recursive: true });
 const controller = JSON.parse(fs.readFileSync(path.join(repo, 'examples/cauca_pd_table4.json'), 'utf8')).controller;
-const spec = {
-  name: 'levitate from the floor', preset: 'cauca-lowcost', plant: { initial_state: { gap_m: 0.008 } },
-  reference: { type: 'constant', value_m: 0.005 }, duration_s: 3, allowed_controller_types: ['pd', 'pid'],
-  rubric: [
-    { metric: 'settling_time_s', comparison: 'at_most', bound: 1.0, points: 30 },
-    { metric: 'overshoot_pct', comparison: 'at_most', bound: 10, points: 20 },
-    { metric: 'steady_state_error_m', comparison: 'abs_at_most', bound: 1e-4, points: 50 },
-  ],
-  hidden_plants: [],
-};
 const CONTEXT = { id: 'c-lms', label: 'MAG101', title: 'Maglev 101' };
 const OTHER = { id: 'c-other', label: 'CTL200', title: 'Control 200' };
 const PROF = { sub: 'prof-1', name: 'Grace Hopper' };
@@ -78,15 +68,6 @@ async function newPage(who) {
   page.on('pageerror', (e) => pageErrors.push(`${who}: ${e.message}`));
   page.on('dialog', (d) => void d.accept());   // the confirms of remove and rotate
   return { context, page };
-}
-async function until(what, pred, timeoutMs = 60000) {
-  const end = Date.now() + timeoutMs;
-  for (;;) {
-    const v = await pred();
-    if (v) return v;
-    if (Date.now() > end) throw new Error(`timed out waiting for ${what}`);
-    await new Promise((r) => setTimeout(r, 200));
-  }
 }
 /** The lab's API as the signed-in user of a browser context (its session cookie). */
 const apiAs = (context) => async (method, p, body) => {
