@@ -390,7 +390,16 @@ std::int64_t LtiTool::lti_user(const std::string& issuer, const std::string& sub
     return *id;
   }
   if (made) *made = true;
-  return lti.create_lti_user(issuer, subject, "lti-" + hex_hash(issuer + "\n" + subject, 8), name, email, now_ms);
+  try {
+    return lti.create_lti_user(issuer, subject, "lti-" + hex_hash(issuer + "\n" + subject, 8), name, email, now_ms);
+  } catch (const StoreError&) {
+    // made meanwhile by another server process on the same database: that one is the user
+    if (auto id = lti.find_lti_user(issuer, subject)) {
+      if (made) *made = false;
+      return *id;
+    }
+    throw;
+  }
 }
 
 // ---------------------------------------------------------------- services
@@ -550,6 +559,10 @@ LtiTool::RosterSync LtiTool::sync_roster(std::int64_t course_id, std::int64_t no
 // ---------------------------------------------------------------- provisioning
 
 LtiSignIn LtiTool::provision(const LtiLaunch& l, std::int64_t now_ms) {
+  // One at a time: the first launches of a class come together (and a double click sends the
+  // same one twice); finding and making the user, the course and the roles is a few
+  // milliseconds, and two at once would make two of them or fail on the second.
+  std::lock_guard lock(provision_mutex_);
   LtiSignIn out;
   out.role = l.role();
   LtiStore& lti = store_.lti();

@@ -10,6 +10,9 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <thread>
+
 using namespace maglev::server;
 using nlohmann::json;
 
@@ -343,4 +346,50 @@ TEST(LtiDeepLinking, TheAnswerIsSignedForThePlatformAndALaterLaunchFindsTheAssig
   EXPECT_EQ(tool.launch_assignment(launch, course), std::nullopt) << "another course's assignment";
   launch.custom = {{kAssignmentParameter, "12; DROP"}};
   EXPECT_EQ(tool.launch_assignment(launch, course), std::nullopt);
+}
+
+// The first launches of a class come at once, and a double click sends one twice: provisioning
+// the same user and course from many threads makes one user, one course, and refuses nobody.
+TEST(LtiProvision, ConcurrentFirstLaunchesMakeOneUserAndOneCourse) {
+  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+  ServerOptions options;
+  LtiTool tool(*store, options, nullptr);
+  LtiPlatform p = platform();
+  p.auth_endpoint = "https://lms.example/auth";
+  p.token_endpoint = "https://lms.example/token";
+  p.jwks_url = "https://lms.example/jwks";
+  p.id = store->lti().create_platform(p);
+  constexpr int kRounds = 20, kThreads = 12;
+  for (int round = 0; round < kRounds; ++round) {
+    LtiLaunch l;
+    l.platform_id = p.id;
+    l.issuer = p.issuer;
+    l.deployment_id = "dep-1";
+    l.message_type = "LtiResourceLinkRequest";
+    l.subject = "prof-" + std::to_string(round);
+    l.roles = {"http://purl.imsglobal.org/vocab/lis/v2/membership#Instructor"};
+    l.context_id = "ctx-" + std::to_string(round);
+    l.context_title = "Maglev";
+    std::vector<LtiSignIn> out(kThreads);
+    std::vector<std::string> errors(kThreads);
+    std::vector<std::thread> threads;
+    std::atomic<int> ready{0};
+    for (int i = 0; i < kThreads; ++i)
+      threads.emplace_back([&, i] {
+        ready.fetch_add(1);
+        while (ready.load() < kThreads) std::this_thread::yield();   // all at once
+        try {
+          out[i] = tool.provision(l, 1000 + i);
+        } catch (const std::exception& e) {
+          errors[i] = e.what();
+        }
+      });
+    for (auto& t : threads) t.join();
+    for (int i = 0; i < kThreads; ++i) {
+      EXPECT_EQ(errors[i], "") << "round " << round << ", launch " << i;
+      EXPECT_EQ(out[i].user_id, out[0].user_id) << "round " << round << ", launch " << i;
+      EXPECT_EQ(out[i].course_id, out[0].course_id) << "round " << round << ", launch " << i;
+    }
+  }
+  EXPECT_EQ(store->courses().list_courses(std::nullopt, std::nullopt).size(), static_cast<std::size_t>(kRounds));
 }

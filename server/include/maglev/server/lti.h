@@ -203,6 +203,7 @@ class LtiTool {
     Jwks keys;
     std::chrono::steady_clock::time_point fetched_at{};
   };
+  std::mutex provision_mutex_;   // provision() one at a time
   std::mutex cache_mutex_;
   std::map<std::int64_t, CachedKeys> cache_;   // by platform id
   struct CachedToken {
