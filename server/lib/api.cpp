@@ -55,7 +55,7 @@ const std::vector<Route>& App::routes() {
   static const std::vector<Route> table = [] {
     std::vector<Route> all;
     for (auto part : {ops_routes, auth_routes, preset_routes, user_routes, session_routes, run_routes, rig_routes,
-                      course_routes, assignment_routes, job_routes, lti_routes})
+                      course_routes, assignment_routes, job_routes, lti_routes, station_routes})
       for (Route& r : part()) all.push_back(std::move(r));
     return all;
   }();

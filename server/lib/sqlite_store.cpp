@@ -250,10 +250,12 @@ class SqliteStore final : public Store {
     }
     courses_ = sqlite::make_course_store(*writer_, *reader_);
     lti_ = sqlite::make_lti_store(*writer_, *reader_);
+    stations_ = sqlite::make_station_store(*writer_, *reader_);
   }
 
   CourseStore& courses() override { return *courses_; }
   LtiStore& lti() override { return *lti_; }
+  StationStore& stations() override { return *stations_; }
 
   // -- users ----------------------------------------------------------------------------------
 
@@ -713,6 +715,7 @@ class SqliteStore final : public Store {
   std::shared_ptr<Connection> reader_;
   std::unique_ptr<CourseStore> courses_;   // uses both connections: destroyed first
   std::unique_ptr<LtiStore> lti_;          // likewise
+  std::unique_ptr<StationStore> stations_;  // likewise
 };
 
 }  // namespace

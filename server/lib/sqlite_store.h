@@ -5,6 +5,7 @@
 
 #include "maglev/server/course_store.h"
 #include "maglev/server/lti_store.h"
+#include "maglev/server/station_store.h"
 #include "maglev/server/store.h"
 
 #include <nlohmann/json.hpp>
@@ -52,5 +53,6 @@ ListRunsSql list_runs_sql(const RunQuery& query);
 std::unique_ptr<CourseStore> make_course_store(Connection& writer, Connection& reader);
 // The LTI part (sqlite_lti_store.cpp), likewise.
 std::unique_ptr<LtiStore> make_lti_store(Connection& writer, Connection& reader);
+std::unique_ptr<StationStore> make_station_store(Connection& writer, Connection& reader);
 
 }  // namespace maglev::server::sqlite

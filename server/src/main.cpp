@@ -43,6 +43,8 @@ constexpr const char* kUsage =
     "                    API) while a server keeps writing; refuses a DEST that exists\n"
     "  lti add-platform ... | list-platforms | remove-platform ID | rotate-key\n"
     "                    the LMSs (LTI 1.3 platforms) of the lab and its signing keys (docs/lti.md)\n"
+    "  stations add NAME | list | revoke NAME\n"
+    "                    the rig stations of the lab and their tokens (docs/rig-station.md)\n"
     "  healthcheck [--port N]\n"
     "                    exit 0 when the server (serve options or MAGLEV_*) answers /healthz\n"
     "  version           print the version\n"
@@ -104,6 +106,7 @@ int main(int argc, char** argv) {
   if (cmd == "backup") return backup(argc, argv);
   if (cmd == "healthcheck") return healthcheck(argc, argv);
   if (cmd == "lti") return lti(argc, argv);
+  if (cmd == "stations") return stations(argc, argv);
   if (cmd == "version" || cmd == "--version") {
     std::cout << "maglev-lab " << maglev::software_version() << "\n";
     return 0;

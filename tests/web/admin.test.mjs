@@ -213,6 +213,29 @@ try {
     assert.deepEqual(await ap.locator('#admin .kids li code').allInnerTexts(), after);
     await ap.screenshot({ path: path.join(artifacts, 'admin-page.png'), fullPage: true });
   });
+
+  await step('the admin registers a rig station, sees its token once, and revokes it', async () => {
+    const box = ap.locator('#admin .adm-stations');
+    await box.getByLabel(/New station/).fill('Room 101');
+    await box.getByRole('button', { name: 'Register the station' }).click();
+    await box.locator('#st-form-error', { hasText: /body\.name = 'Room 101': may hold only a-z, 0-9 and '-'/ }).waitFor();
+    assert.equal(await box.locator('.stlist tbody tr[data-station-id]').count(), 0, 'nothing registered');
+    await box.getByLabel(/New station/).fill('etse-room-101');
+    await box.getByRole('button', { name: 'Register the station' }).click();
+    const token = await box.getByLabel('The token of etse-room-101').inputValue();
+    assert.match(token, /^mls_[A-Za-z0-9_-]{43}$/);
+    const row = box.locator('.stlist tbody tr[data-station-id]', { hasText: 'etse-room-101' });
+    await row.locator('td.st', { hasText: 'not connected' }).waitFor();
+    await box.screenshot({ path: path.join(artifacts, 'admin-stations.png') });
+    const listed = await (await fetch(url + '/api/admin/stations', { headers: { Authorization: `Bearer ${await adminToken(url)}` } })).text();
+    assert.ok(!listed.includes(token), 'the token is not listed again');
+    await ap.reload();
+    await ap.locator('#admin .adm-stations .stlist tbody tr[data-station-id]').first().waitFor();
+    assert.equal(await ap.locator('#admin .adm-stations .token-value').count(), 0, 'nor shown again');
+    await ap.getByRole('button', { name: 'Revoke the station etse-room-101' }).click();
+    await ap.locator('#admin .adm-stations .stlist td.st', { hasText: 'revoked' }).waitFor();
+    assert.equal(await ap.getByRole('button', { name: 'Revoke the station etse-room-101' }).count(), 0);
+  });
   await A.context.close();
 
   const T = await newPage('instructor');

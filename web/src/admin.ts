@@ -7,6 +7,7 @@ import { api, ApiError, type Jwks, type KeyRotation, type LtiPlatform, type Tool
 import { find } from './dom';
 import { el, esc } from './format';
 import { when } from './grades';
+import { StationsAdmin } from './stations-admin';
 
 /** The registration form's fields, in the order of the form, with the server's names. */
 const FIELDS: { name: keyof Omit<LtiPlatform, 'id' | 'created_at_ms'>; label: string; hint: string; placeholder: string; wide?: boolean }[] = [
@@ -27,6 +28,7 @@ export class Admin {
     config: HTMLElement; keys: HTMLElement; keyNote: HTMLElement; keyError: HTMLElement; rotate: HTMLButtonElement;
   };
   private newKid = '';
+  private stations: StationsAdmin;
 
   constructor(root: HTMLElement) {
     this.root = root;
@@ -69,6 +71,7 @@ export class Admin {
           <div class="submit-row"><button type="button" class="rotate-key">Rotate the signing key</button> <span class="note ok key-note" role="status"></span></div>
           <div class="form-error key-error" role="alert"></div>
         </section>
+        <div class="adm-stations-slot"></div>
       </div>`;
     this.els = {
       list: find(root, '.plist tbody', HTMLElement), listError: find(root, '.adm-list-error', HTMLElement), listNote: find(root, '.adm-list-note', HTMLElement),
@@ -79,11 +82,12 @@ export class Admin {
     this.els.form.addEventListener('submit', (e) => { e.preventDefault(); void this.register(); });
     this.els.rotate.addEventListener('click', () => void this.rotateKey());
     find(root, '.adm-platforms .refresh', HTMLElement).addEventListener('click', () => void this.load());
+    this.stations = new StationsAdmin(find(root, '.adm-stations-slot', HTMLElement));
   }
 
   /** The platforms, the configuration and the key set, afresh; what is typed in the form stays. */
   async load(): Promise<void> {
-    await Promise.all([this.loadPlatforms(), this.loadConfiguration(), this.loadKeys()]);
+    await Promise.all([this.loadPlatforms(), this.loadConfiguration(), this.loadKeys(), this.stations.load()]);
   }
 
   // ---------- platforms ----------

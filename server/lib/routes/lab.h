@@ -55,6 +55,7 @@ std::vector<Route> course_routes();       // course_routes.cpp: courses and enro
 std::vector<Route> assignment_routes();   // assignment_routes.cpp: assignments, submissions, grades
 std::vector<Route> job_routes();          // job_routes.cpp: grading jobs
 std::vector<Route> lti_routes();          // lti_routes.cpp: LTI 1.3 keys, login, launch; platforms (admin)
+std::vector<Route> station_routes();      // station_routes.cpp: the registered rig stations (admin)
 
 // A new browser sign-in of `user` (auth_routes.cpp): its session token, the oldest past
 // max_sign_ins_per_user ended; returns the Set-Cookie value of its session cookie.

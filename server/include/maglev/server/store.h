@@ -134,6 +134,7 @@ struct RunPage {
 
 class CourseStore;   // course_store.h
 class LtiStore;      // lti_store.h
+class StationStore;  // station_store.h
 
 class Store {
  public:
@@ -142,6 +143,7 @@ class Store {
   // courses, enrolments, assignments, submissions, grades and grading jobs (course_store.h)
   virtual CourseStore& courses() = 0;
   virtual LtiStore& lti() = 0;   // the LTI 1.3 tool's platforms, keys, launches (lti_store.h)
+  virtual StationStore& stations() = 0;   // the registered rig stations (station_store.h)
 
   // users
   virtual std::int64_t create_user(const std::string& username, Role role,
