@@ -1,6 +1,7 @@
 // Request handling of the lab server: the router, authentication and the CSRF checks, and the
 // one place where every error becomes an answer. The handlers are in routes/, a file per resource.
 #include "maglev/server/api.h"
+#include "maglev/server/station_store.h"
 #include "maglev/control/version.h"
 
 #include "api_util.h"
@@ -355,6 +356,46 @@ std::shared_ptr<LabSession> App::authorize_stream(const Request& req, const Requ
   } catch (const std::exception& e) {
     std::fprintf(stderr, "maglev-lab: error authorizing a stream: %s\n", config::excerpt(e.what(), 400).c_str());
     return refuse({http::status::service_unavailable, "the stream cannot be opened now", nullptr, 5});
+  }
+}
+
+bool App::is_station_link(const Request& req) const {
+  const std::string_view target(req.target().data(), req.target().size());
+  return target.substr(0, target.find('?')) == kStationLinkPath;
+}
+
+std::int64_t App::authorize_station(const Request& req, Response* refusal) {
+  auto refuse = [&](HttpError e) {
+    *refusal = error_response(req, e);
+    add_security_headers(*refusal);
+    return std::int64_t{0};
+  };
+  try {
+    // Stations are programs, not pages: a browser's request (it always sends Origin) is not one.
+    if (req.find(http::field::origin) != req.end())
+      return refuse({http::status::forbidden, "the station link is not for browser pages"});
+    const auto auth = req.find(http::field::authorization);
+    const std::string_view value = auth == req.end() ? std::string_view{} : std::string_view(auth->value());
+    if (value.substr(0, 7) != "Bearer " || value.size() > 300)
+      return refuse({http::status::unauthorized, "a station signs in with its token: Authorization: Bearer mls_..."});
+    const auto station = lab_->store.stations().station_of_token(token_hash(std::string(value.substr(7))));
+    if (!station)
+      return refuse({http::status::unauthorized, "this station token is not one the lab knows (or it was revoked)"});
+    return station->id;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "maglev-lab: error authorizing a station: %s\n", config::excerpt(e.what(), 400).c_str());
+    return refuse({http::status::service_unavailable, "the station link cannot be opened now", nullptr, 5});
+  }
+}
+
+StationRegistry& App::station_links() { return lab_->station_links; }
+
+void App::station_seen(std::int64_t station_id, const std::string& hello_text) {
+  try {
+    lab_->store.stations().station_seen(station_id, hello_text, unix_ms());
+  } catch (const std::exception& e) {   // the link stands without the record
+    std::fprintf(stderr, "maglev-lab: could not record station %lld's link: %s\n", static_cast<long long>(station_id),
+                 config::excerpt(e.what(), 300).c_str());
   }
 }
 

@@ -11,6 +11,8 @@
 
 #include "maglev/server/grading_jobs.h"
 #include "maglev/server/score_outbox.h"
+#include "maglev/server/station_link.h"
+#include "maglev/control/version.h"
 #include "maglev/server/wall_clock.h"
 
 #include <boost/asio/signal_set.hpp>
@@ -39,6 +41,126 @@ namespace websocket = beast::websocket;
 using tcp = net::ip::tcp;
 
 namespace {
+
+// ---------------------------------------------------------------- rig station link
+// One station's link (docs/rig-station.md): the hello within kHelloWithin (its protocol must be
+// this server's), then a ping every kPingEvery whose pong gives the link's round-trip time.
+// Messages after the hello are read and ignored for now (the loop on the station is still to
+// come). The registry shows the station online until the link ends, however it ends.
+class StationSocket : public std::enable_shared_from_this<StationSocket> {
+ public:
+  static constexpr auto kHelloWithin = std::chrono::seconds(10);
+  static constexpr auto kPingEvery = std::chrono::seconds(5);
+
+  StationSocket(tcp::socket&& socket, App& app, std::int64_t station_id, std::shared_ptr<void> ticket)
+      : ws_(std::move(socket)), timer_(ws_.get_executor()), app_(app), id_(station_id), ticket_(std::move(ticket)) {}
+
+  void run(Request req) {
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
+    auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::server);
+    timeouts.idle_timeout = std::chrono::seconds(20);   // a station that answers no ping for 20 s is gone
+    ws_.set_option(timeouts);
+    ws_.read_message_max(64 * 1024);
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, "maglev-lab"); }));
+    ws_.control_callback([this](websocket::frame_type kind, beast::string_view payload) {
+      if (kind != websocket::frame_type::pong || !serial_) return;
+      const auto sent = std::strtoll(std::string(payload).c_str(), nullptr, 10);
+      const auto now = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+      if (sent > 0 && now >= sent) app_.station_links().round_trip(id_, serial_, static_cast<double>(now - sent) / 1000.0);
+    });
+    ws_.async_accept(req, beast::bind_front_handler(&StationSocket::on_accept, shared_from_this()));
+  }
+
+ private:
+  void on_accept(beast::error_code ec) {
+    if (ec) return;
+    timer_.expires_after(kHelloWithin);
+    timer_.async_wait([self = shared_from_this()](beast::error_code e) {
+      if (!e && !self->serial_) self->refuse("no hello within 10 s");
+    });
+    ws_.async_read(buffer_, beast::bind_front_handler(&StationSocket::on_hello, shared_from_this()));
+  }
+
+  void on_hello(beast::error_code ec, std::size_t) {
+    timer_.cancel();
+    if (ec) return;
+    const std::string text = beast::buffers_to_string(buffer_.data());
+    buffer_.consume(buffer_.size());
+    StationHello hello;
+    try {
+      hello = parse_station_hello(text);
+    } catch (const std::invalid_argument& e) {
+      return refuse(std::string("the hello is refused: ") + e.what());
+    }
+    if (hello.protocol != kStationProtocol)
+      return refuse("this station speaks station protocol " + std::to_string(hello.protocol) + " (maglev-lab " + hello.software +
+                    "); this server speaks protocol " + std::to_string(kStationProtocol) + " (maglev-lab " +
+                    software_version() + "): update one of them");
+    app_.station_seen(id_, station_hello_text(hello));
+    serial_ = app_.station_links().connected(id_, std::move(hello), unix_ms());
+    send_text(station_welcome_text(software_version()), [](StationSocket&) {});
+    do_read();
+    ping();
+  }
+
+  void ping() {
+    timer_.expires_after(kPingEvery);
+    timer_.async_wait([self = shared_from_this()](beast::error_code e) {
+      if (e || self->closed_) return;
+      const auto now = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+      const std::string payload = std::to_string(now);
+      self->ws_.async_ping(websocket::ping_data(payload.c_str()), [self](beast::error_code e2) {
+        if (!e2) self->ping();
+      });
+    });
+  }
+
+  void do_read() {
+    ws_.async_read(buffer_, beast::bind_front_handler(&StationSocket::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    buffer_.consume(buffer_.size());
+    if (ec) return gone(ec == websocket::error::closed ? "the station closed the link" : "the link was lost: " + ec.message());
+    do_read();
+  }
+
+  template <class Then>
+  void send_text(const std::string& text, Then then) {
+    auto data = std::make_shared<std::string>(text);
+    ws_.text(true);
+    ws_.async_write(net::buffer(*data), [self = shared_from_this(), data, then](beast::error_code ec, std::size_t) {
+      if (!ec) then(*self);
+    });
+  }
+
+  // A station the server does not take: the reason as a message it can show, then the close.
+  void refuse(const std::string& why) {
+    if (closed_) return;
+    closed_ = true;
+    send_text(station_refusal_text(why), [](StationSocket& self) {
+      self.ws_.async_close(websocket::close_reason(websocket::close_code::policy_error, "refused"),
+                           [keep = self.shared_from_this()](beast::error_code) {});
+    });
+  }
+
+  void gone(const std::string& why) {
+    closed_ = true;
+    timer_.cancel();
+    if (serial_) app_.station_links().disconnected(id_, serial_, why, unix_ms());
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  net::steady_timer timer_;
+  App& app_;
+  const std::int64_t id_;
+  std::shared_ptr<void> ticket_;
+  beast::flat_buffer buffer_;
+  std::uint64_t serial_ = 0;   // its registry link, once the hello was taken
+  bool closed_ = false;
+};
 
 // ---------------------------------------------------------------- WebSocket session
 // Everything this viewer is sent (frames, events, hello, pongs) goes through one queue bounded by
@@ -253,6 +375,18 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       return;   // the client went away or fell silent: nothing to answer
     if (ec) return refuse(http::status::bad_request, "malformed HTTP request: " + ec.message(), "malformed");
     Request req = parser_->release();
+    if (websocket::is_upgrade(req) && app_.is_station_link(req)) {
+      Response refusal;
+      const auto station = app_.authorize_station(req, &refusal);
+      if (!station) {
+        refusal.keep_alive(false);
+        app_.metrics().observe_request("GET", kStationLinkPath, static_cast<int>(refusal.result_int()), 0.0);
+        return send(std::move(refusal));
+      }
+      stream_.expires_never();
+      std::make_shared<StationSocket>(stream_.release_socket(), app_, station, ticket_)->run(std::move(req));
+      return;
+    }
     if (websocket::is_upgrade(req)) {
       Response refusal;
       auto session = app_.authorize_stream(req, RequestContext{peer_}, &refusal);

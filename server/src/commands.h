@@ -23,6 +23,7 @@ int backup(int argc, char** argv);
 int healthcheck(int argc, char** argv);
 int lti(int argc, char** argv);
 int stations(int argc, char** argv);
+int rig_station(int argc, char** argv);
 
 // The process's environment (the MAGLEV_* settings of the options).
 std::map<std::string, std::string> environment();

@@ -45,6 +45,8 @@ constexpr const char* kUsage =
     "                    the LMSs (LTI 1.3 platforms) of the lab and its signing keys (docs/lti.md)\n"
     "  stations add NAME | list | revoke NAME\n"
     "                    the rig stations of the lab and their tokens (docs/rig-station.md)\n"
+    "  rig-station --server URL [--token-file PATH] [--rigs FILE]\n"
+    "                    the process beside the rigs: its outbound link to the lab server\n"
     "  healthcheck [--port N]\n"
     "                    exit 0 when the server (serve options or MAGLEV_*) answers /healthz\n"
     "  version           print the version\n"
@@ -107,6 +109,7 @@ int main(int argc, char** argv) {
   if (cmd == "healthcheck") return healthcheck(argc, argv);
   if (cmd == "lti") return lti(argc, argv);
   if (cmd == "stations") return stations(argc, argv);
+  if (cmd == "rig-station") return rig_station(argc, argv);
   if (cmd == "version" || cmd == "--version") {
     std::cout << "maglev-lab " << maglev::software_version() << "\n";
     return 0;

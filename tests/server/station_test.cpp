@@ -36,7 +36,7 @@ TEST(Stations, AnAdminRegistersListsAndRevokesAStationWhoseTokenIsShownOnce) {
   const std::string token = made.js()["token"];
   EXPECT_EQ(token.rfind("mls_", 0), 0u);
   EXPECT_GE(token.size(), 40u);
-  EXPECT_EQ(made.js()["state"], "not_connected");
+  EXPECT_EQ(made.js()["state"], "never_connected");
   EXPECT_EQ(admin.post("/api/admin/stations", json{{"name", "lab-b"}}).status, 409);
 
   const auto list = admin.get("/api/admin/stations");

@@ -17,6 +17,7 @@
 //   - a learner's graded submission shows as "sent" in "Grades in the LMS"; "Send all scores
 //     again" with the LMS down shows the score waiting with the LMS's error, then sent.
 import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
 import fs from 'node:fs';
 import { createRequire } from 'node:module';
 import os from 'node:os';
@@ -225,10 +226,29 @@ try {
     const token = await box.getByLabel('The token of etse-room-101').inputValue();
     assert.match(token, /^mls_[A-Za-z0-9_-]{43}$/);
     const row = box.locator('.stlist tbody tr[data-station-id]', { hasText: 'etse-room-101' });
-    await row.locator('td.st', { hasText: 'not connected' }).waitFor();
+    await row.locator('td.st', { hasText: 'never connected' }).waitFor();
     await box.screenshot({ path: path.join(artifacts, 'admin-stations.png') });
     const listed = await (await fetch(url + '/api/admin/stations', { headers: { Authorization: `Bearer ${await adminToken(url)}` } })).text();
     assert.ok(!listed.includes(token), 'the token is not listed again');
+    // the station's process connects with it: online, with its versions; gone: offline, with why
+    const tokenFile = path.join(fs.mkdtempSync(path.join(os.tmpdir(), 'station-')), 'token');
+    fs.writeFileSync(tokenFile, token + '\n');
+    const station = spawn(bin, ['rig-station', '--server', url.replace('http://', 'ws://'), '--token-file', tokenFile], { stdio: 'ignore' });
+    try {
+      await until('the station online', async () => {
+        await box.getByRole('button', { name: 'Refresh' }).click();
+        return (await row.locator('td.st').innerText()) === 'online';
+      }, 20000);
+      assert.match(await row.locator('td.st-link').innerText(), /^maglev-lab \S+, protocol 1 · no rigs · round trip /);
+      await box.screenshot({ path: path.join(artifacts, 'admin-stations-online.png') });
+    } finally {
+      station.kill('SIGKILL');
+    }
+    await until('the station offline', async () => {
+      await box.getByRole('button', { name: 'Refresh' }).click();
+      return (await row.locator('td.st').innerText()) === 'offline';
+    }, 20000);
+    assert.match(await row.locator('td.st-link').innerText(), /the link was lost|closed/);
     await ap.reload();
     await ap.locator('#admin .adm-stations .stlist tbody tr[data-station-id]').first().waitFor();
     assert.equal(await ap.locator('#admin .adm-stations .token-value').count(), 0, 'nor shown again');

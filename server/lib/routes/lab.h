@@ -9,6 +9,7 @@
 #include "api_util.h"
 
 #include "maglev/server/auth.h"
+#include "maglev/server/station_link.h"
 
 #include <atomic>
 #include <functional>
@@ -36,6 +37,7 @@ struct Lab {
   GradingJobs* grading_jobs = nullptr;     // null: jobs stay queued until a runner starts
   LtiTool* lti = nullptr;                  // the LTI 1.3 tool (lti_routes.cpp)
   ScoreOutbox* scores = nullptr;           // scores for the LMSs (null: none are sent)
+  StationRegistry station_links;           // the rig stations connected now (docs/rig-station.md)
   std::function<void()> platforms_changed; // an LTI platform was registered or removed (the CSP's frame-ancestors)
   FailureThrottle sign_in_throttle;        // failed sign-ins (auth_routes.cpp)
   FailureThrottle join_throttle{20000};    // wrong join codes (course_routes.cpp)

@@ -8,26 +8,43 @@
 namespace maglev::server {
 namespace {
 
-json station_json(const RigStation& s) {
+json station_json(Lab& lab, const RigStation& s) {
   json hello = nullptr;
   if (!s.last_hello.empty()) {
     hello = json::parse(s.last_hello, nullptr, false);
     if (hello.is_discarded()) hello = nullptr;
   }
-  return {{"id", s.id},
+  json j = {{"id", s.id},
           {"name", s.name},
           {"created_at_ms", s.created_at_ms},
           {"revoked_at_ms", s.revoked_at_ms ? json(*s.revoked_at_ms) : json(nullptr)},
           {"last_seen_at_ms", s.last_seen_at_ms ? json(*s.last_seen_at_ms) : json(nullptr)},
-          {"last_hello", hello},
-          // the link to the server is not built yet (issue 18): no station is connected
-          {"state", s.revoked_at_ms ? "revoked" : "not_connected"}};
+          {"last_hello", hello}};
+  // online while its link is up (its versions, rigs and round trip); else offline with why the
+  // last link ended, or never connected
+  const auto link = s.revoked_at_ms ? std::nullopt : lab.station_links.link(s.id);
+  if (s.revoked_at_ms) {
+    j["state"] = "revoked";
+  } else if (link) {
+    j["state"] = "online";
+    j["connected_at_ms"] = link->connected_at_ms;
+    j["protocol"] = link->hello.protocol;
+    j["software"] = link->hello.software;
+    j["rigs"] = link->hello.rigs;
+    j["rtt_ms"] = link->rtt_ms ? json(*link->rtt_ms) : json(nullptr);
+  } else {
+    const auto [why, at] = lab.station_links.last_disconnect(s.id);
+    j["state"] = s.last_seen_at_ms ? "offline" : "never_connected";
+    j["reason"] = why.empty() ? json(nullptr) : json(why);
+    j["disconnected_at_ms"] = at ? json(at) : json(nullptr);
+  }
+  return j;
 }
 
 Answer list_stations(Lab& lab, Call& call) {
   call.need_role(Role::admin);
   json out = json::array();
-  for (const auto& s : lab.store.stations().list_stations()) out.push_back(station_json(s));
+  for (const auto& s : lab.store.stations().list_stations()) out.push_back(station_json(lab, s));
   return reply(call, {{"stations", out}});
 }
 
@@ -46,7 +63,7 @@ Answer create_station(Lab& lab, Call& call) {
       throw HttpError{http::status::conflict, "a station named " + name + " is registered already (names are never reused)"};
     throw;
   }
-  json j = station_json(*lab.store.stations().find_station(id));
+  json j = station_json(lab, *lab.store.stations().find_station(id));
   j["token"] = token;   // shown this once
   auto res = reply(call, j, http::status::created);
   res.set(http::field::cache_control, "no-store");
@@ -58,7 +75,7 @@ Answer revoke_station(Lab& lab, Call& call) {
   const auto id = parse_id(call.params.at("id"), "station");
   if (!lab.store.stations().revoke_station(id, unix_ms()))
     throw HttpError{http::status::not_found, "no such station, or it is revoked already"};
-  return reply(call, station_json(*lab.store.stations().find_station(id)));
+  return reply(call, station_json(lab, *lab.store.stations().find_station(id)));
 }
 
 }  // namespace

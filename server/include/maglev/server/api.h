@@ -10,6 +10,7 @@
 #include "maglev/server/options.h"
 #include "maglev/server/server_metrics.h"
 #include "maglev/server/session_manager.h"
+#include "maglev/server/station_link.h"
 #include "maglev/server/store.h"
 
 #include <boost/beast/http.hpp>
@@ -100,6 +101,15 @@ class App {
   // sets *refusal.
   std::shared_ptr<LabSession> authorize_stream(const Request& request, const RequestContext& context,
                                                Response* refusal);
+
+  // A WebSocket upgrade of GET /api/stations/link (docs/rig-station.md): a rig station with its
+  // token (Authorization: Bearer mls_...). Returns the station's id, or 0 and sets *refusal.
+  std::int64_t authorize_station(const Request& request, Response* refusal);
+  bool is_station_link(const Request& request) const;
+  // The stations connected now (shown by GET /api/admin/stations), and the store's record of
+  // a station's last link.
+  StationRegistry& station_links();
+  void station_seen(std::int64_t station_id, const std::string& hello_text);
 
   // The headers every answer carries (Content-Security-Policy, Referrer-Policy, ...); also for
   // the answers the network layer makes itself (413, 414, 431).

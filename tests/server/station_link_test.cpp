@@ -1,0 +1,189 @@
+// The rig station's link (docs/rig-station.md, issue 18 item 1): `maglev-lab rig-station` keeps
+// one outbound WebSocket to the server, signs in with its token, says hello, and is shown online
+// with its versions, rigs and round-trip time, then offline with why once it is gone. Forged,
+// revoked and browser requests are refused at the upgrade; a station of another protocol is told
+// both versions. Over loopback, the station as the real binary.
+#include "lab_client.h"
+
+#include "maglev/control/version.h"
+#include "maglev/server/auth.h"
+#include "maglev/server/station_link.h"
+#include "maglev/server/station_store.h"
+
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <fstream>
+#include <sys/wait.h>
+#include <unistd.h>
+
+using namespace lab_test;
+using maglev::server::Role;
+
+namespace {
+
+struct StationLab {
+  RunningServer s;
+  HttpClient admin{s.port()};
+  std::string token = "mls_" + maglev::server::new_token();
+  std::int64_t id = 0;
+  StationLab() {
+    s.add_user("root", Role::admin, "admin-password-1");
+    EXPECT_EQ(admin.login("root", "admin-password-1").status, 200);
+    id = s.server().store().stations().create_station("room-1", maglev::server::token_hash(token), 0);
+  }
+  json station() {
+    const auto r = admin.get("/api/admin/stations");
+    EXPECT_EQ(r.status, 200) << r.body;
+    const json all = r.js();   // (a range over r.js()["stations"] would outlive its temporary)
+    for (const auto& st : all["stations"])
+      if (st["id"].get<std::int64_t>() == id) return st;
+    ADD_FAILURE() << "no station " << id << " in " << r.body;
+    return json::object();
+  }
+  // Polls until pred(station json) or the timeout; returns the last json.
+  template <class P>
+  json until(P pred, double timeout_s) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    json st = station();
+    while (!pred(st) && std::chrono::steady_clock::now() < end) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      st = station();
+    }
+    return st;
+  }
+};
+
+// A WebSocket to the station link with the given Authorization (and Origin) header.
+struct RawLink {
+  net::io_context io;
+  beast::websocket::stream<beast::tcp_stream> ws{io};
+  beast::websocket::response_type res;
+  beast::error_code ec;
+  RawLink(unsigned short port, const std::string& authorization, const std::string& origin = "") {
+    beast::get_lowest_layer(ws).connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+    ws.set_option(beast::websocket::stream_base::decorator([=](beast::websocket::request_type& req) {
+      if (!authorization.empty()) req.set(http::field::authorization, authorization);
+      if (!origin.empty()) req.set(http::field::origin, origin);
+    }));
+    ws.handshake(res, "127.0.0.1", maglev::server::kStationLinkPath, ec);
+  }
+  // Sends a text and reads one answer (or "" when the link closes first).
+  std::string say(const std::string& text) {
+    ws.write(net::buffer(text));
+    beast::flat_buffer b;
+    beast::error_code e;
+    ws.read(b, e);
+    return e ? "" : beast::buffers_to_string(b.data());
+  }
+};
+
+}  // namespace
+
+TEST(StationLink, ARigStationConnectsIsShownOnlineWithItsRoundTripAndOfflineWhenGone) {
+  StationLab lab;
+  EXPECT_EQ(lab.station()["state"], "never_connected");
+  char tmpl[] = "/tmp/maglev-station-test-XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  { std::ofstream(dir + "/token") << lab.token << "\n"; }
+  { std::ofstream(dir + "/rigs.json") << R"({"rigs": [{"id": "cauca-1", "device": "/dev/ttyUSB7", "preset": "cauca-lowcost"}]})"; }
+  const std::string server = "ws://127.0.0.1:" + std::to_string(lab.s.port());
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  struct Reaper {   // the station goes with the test, however the test ends
+    pid_t pid;
+    ~Reaper() {
+      if (pid > 0 && kill(pid, SIGKILL) == 0) waitpid(pid, nullptr, 0);
+    }
+  } reaper{pid};
+  if (pid == 0) {
+    FILE* log = std::fopen((dir + "/station.log").c_str(), "w");   // not the test's own output
+    if (log) {
+      dup2(fileno(log), 1);
+      dup2(fileno(log), 2);
+    }
+    execl(MAGLEV_LAB_BIN, MAGLEV_LAB_BIN, "rig-station", "--server", server.c_str(), "--token-file", (dir + "/token").c_str(),
+          "--rigs", (dir + "/rigs.json").c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  // online with its versions and rigs; the round trip once the first ping (5 s) came back
+  json st = lab.until([](const json& j) { return j.is_object() && j["state"] == "online" && !j["rtt_ms"].is_null(); }, 20);
+  ASSERT_TRUE(st.is_object());
+  EXPECT_EQ(st["state"], "online") << st.dump();
+  EXPECT_EQ(st["protocol"], maglev::server::kStationProtocol);
+  EXPECT_EQ(st["software"], maglev::software_version());
+  EXPECT_EQ(st["rigs"], json::parse(R"([{"id": "cauca-1", "preset": "cauca-lowcost"}])"));
+  ASSERT_TRUE(st["rtt_ms"].is_number()) << st.dump();
+  EXPECT_GE(st["rtt_ms"].get<double>(), 0.0);
+  EXPECT_LT(st["rtt_ms"].get<double>(), 5000.0);
+  EXPECT_TRUE(st["last_seen_at_ms"].is_number());
+  // the station's machine dies: offline, with why
+  kill(pid, SIGKILL);
+  waitpid(pid, nullptr, 0);
+  reaper.pid = 0;
+  st = lab.until([](const json& j) { return j.is_object() && j["state"] == "offline"; }, 30);
+  EXPECT_EQ(st["state"], "offline") << st.dump();
+  EXPECT_TRUE(st["reason"].is_string()) << st.dump();
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
+}
+
+TEST(StationLink, ForgedRevokedAndBrowserRequestsAreRefusedAtTheUpgrade) {
+  StationLab lab;
+  EXPECT_EQ(RawLink(lab.s.port(), "").res.result_int(), 401u);
+  EXPECT_EQ(RawLink(lab.s.port(), "Bearer mls_forged").res.result_int(), 401u);
+  EXPECT_EQ(RawLink(lab.s.port(), "Bearer " + lab.token, "http://127.0.0.1").res.result_int(), 403u) << "not for pages";
+  RawLink ok(lab.s.port(), "Bearer " + lab.token);
+  EXPECT_FALSE(ok.ec) << ok.ec.message();
+  ASSERT_TRUE(lab.s.server().store().stations().revoke_station(lab.id, 1));
+  RawLink revoked(lab.s.port(), "Bearer " + lab.token);
+  EXPECT_EQ(revoked.res.result_int(), 401u);
+  EXPECT_NE(revoked.res.body().find("revoked"), std::string::npos) << revoked.res.body();
+}
+
+TEST(StationLink, AStationOfAnotherProtocolOrABadHelloIsToldWhy) {
+  StationLab lab;
+  {
+    RawLink link(lab.s.port(), "Bearer " + lab.token);
+    ASSERT_FALSE(link.ec) << link.ec.message();
+    const auto answer = json::parse(link.say(R"({"type": "hello", "protocol": 99, "software": "9.9.9", "rigs": []})"), nullptr, false);
+    ASSERT_TRUE(answer.is_object());
+    EXPECT_EQ(answer["type"], "refused");
+    const std::string why = answer["error"];
+    EXPECT_NE(why.find("protocol 99 (maglev-lab 9.9.9)"), std::string::npos) << why;
+    EXPECT_NE(why.find("protocol " + std::to_string(maglev::server::kStationProtocol) + " (maglev-lab " +
+                       maglev::software_version() + ")"),
+              std::string::npos)
+        << why;
+  }
+  {
+    RawLink link(lab.s.port(), "Bearer " + lab.token);
+    const auto answer = json::parse(link.say(R"({"type": "hello", "protocol": 1, "software": ""})"), nullptr, false);
+    ASSERT_TRUE(answer.is_object());
+    EXPECT_EQ(answer["type"], "refused");
+    EXPECT_NE(answer["error"].get<std::string>().find("software"), std::string::npos) << answer.dump();
+  }
+  EXPECT_EQ(lab.station()["state"], "never_connected") << "a refused hello is no link";
+  {
+    RawLink link(lab.s.port(), "Bearer " + lab.token);
+    const auto answer = json::parse(link.say(R"({"type": "hello", "protocol": 1, "software": "0.1.0"})"), nullptr, false);
+    EXPECT_EQ(answer["type"], "welcome") << answer.dump();
+    EXPECT_EQ(lab.until([](const json& j) { return j["state"] == "online"; }, 5)["state"], "online");
+  }
+  EXPECT_EQ(lab.until([](const json& j) { return j["state"] == "offline"; }, 10)["state"], "offline") << "closed: offline";
+}
+
+TEST(StationHello, EveryFieldIsChecked) {
+  using maglev::server::parse_station_hello;
+  EXPECT_NO_THROW(parse_station_hello(R"({"type":"hello","protocol":1,"software":"0.1.0","rigs":[{"id":"a","preset":"ecp-730"}]})"));
+  for (const char* bad : {"", "[]", R"({"type":"hi","protocol":1,"software":"x"})", R"({"type":"hello","protocol":"1","software":"x"})",
+                          R"({"type":"hello","protocol":1})", R"({"type":"hello","protocol":1,"software":"x","rigs":{}})",
+                          R"({"type":"hello","protocol":1,"software":"x","rigs":[{"id":"a"}]})"})
+    EXPECT_THROW(parse_station_hello(bad), std::invalid_argument) << bad;
+  try {
+    parse_station_hello(R"({"type":"hello","protocol":1,"software":"x","rigs":[{"id":"a","preset":7}]})");
+    ADD_FAILURE();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("rigs[0].preset"), std::string::npos) << e.what();
+  }
+}
