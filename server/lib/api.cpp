@@ -390,6 +390,15 @@ std::int64_t App::authorize_station(const Request& req, Response* refusal) {
 
 StationRegistry& App::station_links() { return lab_->station_links; }
 
+bool App::station_live(std::int64_t station_id) {
+  try {
+    const auto s = lab_->store.stations().find_station(station_id);
+    return s && !s->revoked_at_ms;
+  } catch (const std::exception&) {
+    return true;   // the database is busy: the link stands, the next ping asks again
+  }
+}
+
 void App::station_seen(std::int64_t station_id, const std::string& hello_text) {
   try {
     lab_->store.stations().station_seen(station_id, hello_text, unix_ms());

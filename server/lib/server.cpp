@@ -85,13 +85,13 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
 
   void on_hello(beast::error_code ec, std::size_t) {
     timer_.cancel();
-    if (ec) return;
+    if (ec || closed_) return;   // gone, or refused meanwhile (no hello within the time)
     const std::string text = beast::buffers_to_string(buffer_.data());
     buffer_.consume(buffer_.size());
     StationHello hello;
     try {
       hello = parse_station_hello(text);
-    } catch (const std::invalid_argument& e) {
+    } catch (const std::exception& e) {
       return refuse(std::string("the hello is refused: ") + e.what());
     }
     if (hello.protocol != kStationProtocol)
@@ -99,7 +99,10 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
                     "); this server speaks protocol " + std::to_string(kStationProtocol) + " (maglev-lab " +
                     software_version() + "): update one of them");
     app_.station_seen(id_, station_hello_text(hello));
-    serial_ = app_.station_links().connected(id_, std::move(hello), unix_ms());
+    std::weak_ptr<StationSocket> weak = shared_from_this();
+    serial_ = app_.station_links().connected(id_, std::move(hello), unix_ms(), [weak](const std::string& why) {
+      if (auto self = weak.lock()) net::post(self->ws_.get_executor(), [self, why] { self->refuse(why); });
+    });
     send_text(station_welcome_text(software_version()), [](StationSocket&) {});
     do_read();
     ping();
@@ -109,6 +112,8 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
     timer_.expires_after(kPingEvery);
     timer_.async_wait([self = shared_from_this()](beast::error_code e) {
       if (e || self->closed_) return;
+      // revoked meanwhile (also from another process: maglev-lab stations revoke)
+      if (!self->app_.station_live(self->id_)) return self->refuse("the station's token was revoked");
       const auto now = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
       const std::string payload = std::to_string(now);
       self->ws_.async_ping(websocket::ping_data(payload.c_str()), [self](beast::error_code e2) {
@@ -140,6 +145,8 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   void refuse(const std::string& why) {
     if (closed_) return;
     closed_ = true;
+    timer_.cancel();
+    if (serial_) app_.station_links().disconnected(id_, serial_, why, unix_ms());
     send_text(station_refusal_text(why), [](StationSocket& self) {
       self.ws_.async_close(websocket::close_reason(websocket::close_code::policy_error, "refused"),
                            [keep = self.shared_from_this()](beast::error_code) {});

@@ -22,7 +22,8 @@ std::string text_field(const json& j, const char* key, std::size_t max) {
 StationHello parse_station_hello(const std::string& text) {
   const json j = json::parse(text, nullptr, false);
   if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("the hello is not a JSON object");
-  if (j.value("type", "") != "hello") throw std::invalid_argument("type: the first message must be a hello");
+  if (!j.contains("type") || !j["type"].is_string() || j["type"] != "hello")
+    throw std::invalid_argument("type: the first message must be a hello");
   StationHello h;
   if (!j.contains("protocol") || !j["protocol"].is_number_integer()) throw std::invalid_argument("protocol: must be an integer");
   const auto p = j["protocol"].get<std::int64_t>();
@@ -57,11 +58,29 @@ std::string station_refusal_text(const std::string& error) {
   return json{{"type", "refused"}, {"error", error}}.dump();
 }
 
-std::uint64_t StationRegistry::connected(std::int64_t id, StationHello hello, std::int64_t now_ms) {
-  std::lock_guard lock(mutex_);
-  const std::uint64_t serial = next_serial_++;
-  links_[id] = Link{std::move(hello), now_ms, std::nullopt, serial};
+std::uint64_t StationRegistry::connected(std::int64_t id, StationHello hello, std::int64_t now_ms, Closer close) {
+  Closer previous;
+  std::uint64_t serial = 0;
+  {
+    std::lock_guard lock(mutex_);
+    serial = next_serial_++;
+    auto it = links_.find(id);
+    if (it != links_.end()) previous = std::move(it->second.close);
+    links_[id] = Link{std::move(hello), now_ms, std::nullopt, serial, std::move(close)};
+  }
+  if (previous) previous("the station connected again: this link is replaced");
   return serial;
+}
+
+void StationRegistry::close(std::int64_t id, const std::string& why) {
+  Closer c;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = links_.find(id);
+    if (it == links_.end()) return;
+    c = it->second.close;
+  }
+  if (c) c(why);
 }
 
 void StationRegistry::disconnected(std::int64_t id, std::uint64_t serial, const std::string& reason, std::int64_t now_ms) {

@@ -128,23 +128,38 @@ class Link {
     if (ec) return end("waiting for the server's answer: " + ec.message());
     const auto j = nlohmann::json::parse(beast::buffers_to_string(buffer_.data()), nullptr, false);
     buffer_.consume(buffer_.size());
-    const std::string type = j.is_object() ? j.value("type", "") : "";
+    auto text = [&](const char* key) {
+      return j.is_object() && j.contains(key) && j[key].is_string() ? j[key].get<std::string>() : std::string();
+    };
+    const std::string type = text("type");
     if (type == "refused") {
       ended_.refused = true;
-      return end("the server refused this station: " + j.value("error", std::string("(no reason)")));
+      const std::string error = text("error");
+      return end("the server refused this station: " + (error.empty() ? std::string("(no reason)") : error));
     }
     if (type != "welcome") return end("the server's answer is not a welcome");
     ended_.was_up = true;
-    std::cout << "connected to " << server_.host << ":" << server_.port << " (maglev-lab " << j.value("software", "?")
-              << ", station protocol " << j.value("protocol", 0) << ")" << std::endl;
+    std::cout << "connected to " << server_.host << ":" << server_.port << " (maglev-lab " << text("software") << ")"
+              << std::endl;
     read();
   }
 
   void read() {
     ws_.async_read(buffer_, [&](beast::error_code ec, std::size_t) {
+      if (ec) {
+        buffer_.consume(buffer_.size());
+        return end(ec == websocket::error::closed ? "the server closed the link" + (refusal_.empty() ? "" : ": " + refusal_)
+                                                  : "the link was lost: " + ec.message());
+      }
+      const auto j = nlohmann::json::parse(beast::buffers_to_string(buffer_.data()), nullptr, false);
       buffer_.consume(buffer_.size());
-      if (ec) return end(ec == websocket::error::closed ? "the server closed the link" : "the link was lost: " + ec.message());
-      read();   // nothing to do yet with what the server sends (the loop on the station is to come)
+      // the server ends the link saying why: revoked (do not come back), or replaced by this
+      // station's newer link
+      if (j.is_object() && j.contains("type") && j["type"] == "refused" && j.contains("error") && j["error"].is_string()) {
+        refusal_ = j["error"].get<std::string>();
+        if (refusal_.find("revoked") != std::string::npos) ended_.refused = true;
+      }
+      read();   // nothing else to do yet with what the server sends (the loop on the station is to come)
     });
   }
 
@@ -163,6 +178,7 @@ class Link {
   beast::flat_buffer buffer_;
   websocket::response_type response_;
   Ended ended_;
+  std::string refusal_;   // what the server said when it ended the link
 };
 
 Ended run_once(const Server& s, const std::string& token, const std::string& hello) {

@@ -68,13 +68,20 @@ struct RawLink {
     }));
     ws.handshake(res, "127.0.0.1", maglev::server::kStationLinkPath, ec);
   }
-  // Sends a text and reads one answer (or "" when the link closes first).
+  // Sends a text and reads one answer ("" when the link closes first, or after 10 s).
   std::string say(const std::string& text) {
     ws.write(net::buffer(text));
+    return next();
+  }
+  std::string next(double timeout_s = 10) {
     beast::flat_buffer b;
-    beast::error_code e;
-    ws.read(b, e);
-    return e ? "" : beast::buffers_to_string(b.data());
+    std::string out;
+    ws.async_read(b, [&](beast::error_code e, std::size_t) {
+      if (!e) out = beast::buffers_to_string(b.data());
+    });
+    io.restart();
+    io.run_for(std::chrono::milliseconds(static_cast<long>(timeout_s * 1000)));
+    return out;
   }
 };
 
@@ -171,6 +178,35 @@ TEST(StationLink, AStationOfAnotherProtocolOrABadHelloIsToldWhy) {
     EXPECT_EQ(lab.until([](const json& j) { return j["state"] == "online"; }, 5)["state"], "online");
   }
   EXPECT_EQ(lab.until([](const json& j) { return j["state"] == "offline"; }, 10)["state"], "offline") << "closed: offline";
+}
+
+// One link per station: a second one replaces the first (closed, told why), revoking ends the
+// link at once, and a hello whose type is not a text is refused (it once stopped the server).
+TEST(StationLink, OneLinkPerStationRevokingEndsItAndOddHellosAreRefused) {
+  StationLab lab;
+  const std::string hello = R"({"type": "hello", "protocol": 1, "software": "0.1.0"})";
+  {
+    RawLink odd(lab.s.port(), "Bearer " + lab.token);
+    const auto answer = json::parse(odd.say(R"({"type": 1, "protocol": 1, "software": "x"})"), nullptr, false);
+    ASSERT_TRUE(answer.is_object());
+    EXPECT_EQ(answer["type"], "refused");
+  }
+  RawLink first(lab.s.port(), "Bearer " + lab.token);
+  EXPECT_EQ(json::parse(first.say(hello))["type"], "welcome");
+  RawLink second(lab.s.port(), "Bearer " + lab.token);
+  EXPECT_EQ(json::parse(second.say(hello))["type"], "welcome");
+  const auto told = json::parse(first.next(), nullptr, false);
+  ASSERT_TRUE(told.is_object()) << "the first link is told";
+  EXPECT_EQ(told["type"], "refused");
+  EXPECT_NE(told["error"].get<std::string>().find("replaced"), std::string::npos) << told.dump();
+  EXPECT_EQ(lab.station()["state"], "online") << "the newer link stands";
+  // revoked through the API while online: the link ends now, the station is told
+  const auto r = lab.admin.del("/api/admin/stations/" + std::to_string(lab.id));
+  ASSERT_EQ(r.status, 200) << r.body;
+  const auto end = json::parse(second.next(), nullptr, false);
+  ASSERT_TRUE(end.is_object());
+  EXPECT_NE(end["error"].get<std::string>().find("revoked"), std::string::npos) << end.dump();
+  EXPECT_EQ(lab.station()["state"], "revoked");
 }
 
 TEST(StationHello, EveryFieldIsChecked) {

@@ -75,6 +75,7 @@ Answer revoke_station(Lab& lab, Call& call) {
   const auto id = parse_id(call.params.at("id"), "station");
   if (!lab.store.stations().revoke_station(id, unix_ms()))
     throw HttpError{http::status::not_found, "no such station, or it is revoked already"};
+  lab.station_links.close(id, "the station's token was revoked");   // its link ends now
   return reply(call, station_json(lab, *lab.store.stations().find_station(id)));
 }
 

@@ -110,6 +110,7 @@ class App {
   // a station's last link.
   StationRegistry& station_links();
   void station_seen(std::int64_t station_id, const std::string& hello_text);
+  bool station_live(std::int64_t station_id);   // registered and not revoked
 
   // The headers every answer carries (Content-Security-Policy, Referrer-Policy, ...); also for
   // the answers the network layer makes itself (413, 414, 431).

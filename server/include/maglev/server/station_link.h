@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -39,14 +40,20 @@ std::string station_refusal_text(const std::string& error);
 // The stations connected now. Thread-safe.
 class StationRegistry {
  public:
+  // Ends a link (from any thread), telling the station why.
+  using Closer = std::function<void(const std::string& why)>;
   struct Link {
     StationHello hello;
     std::int64_t connected_at_ms = 0;
     std::optional<double> rtt_ms;   // the last ping's round trip
     std::uint64_t serial = 0;       // which connection (a reconnect replaces the old one)
+    Closer close;
   };
-  // A new link of the station; returns its serial (the link's own, for disconnected()).
-  std::uint64_t connected(std::int64_t station_id, StationHello hello, std::int64_t now_ms);
+  // A new link of the station; returns its serial (the link's own, for disconnected()). The
+  // station's previous link, if any, is closed: one link per station.
+  std::uint64_t connected(std::int64_t station_id, StationHello hello, std::int64_t now_ms, Closer close);
+  // Closes the station's link, if it has one (it was revoked).
+  void close(std::int64_t station_id, const std::string& why);
   // The link of that serial is gone (a newer one of the same station stays).
   void disconnected(std::int64_t station_id, std::uint64_t serial, const std::string& reason, std::int64_t now_ms);
   void round_trip(std::int64_t station_id, std::uint64_t serial, double ms);
