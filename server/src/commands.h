@@ -1,9 +1,12 @@
 // The subcommands of maglev-lab (one function each, returning the exit status).
 #pragma once
 
+#include "maglev/server/options.h"
+
 #include <nlohmann/json.hpp>
 
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -27,6 +30,9 @@ int rig_station(int argc, char** argv);
 
 // The process's environment (the MAGLEV_* settings of the options).
 std::map<std::string, std::string> environment();
+// The serve options of a subcommand (its --database, --migrations, ... and MAGLEV_*), or nullopt
+// after printing why they are refused ("maglev-lab COMMAND: ...").
+std::optional<server::ServerOptions> command_options(const std::vector<std::string>& option_args, const char* command);
 
 // The arguments of a subcommand after argv[1]: words (list, create NAME ...), the serve options
 // (--name value or --name=value, for parse_server_options), and the command's own flags (each

@@ -52,14 +52,9 @@ int lti(int argc, char** argv) {
     std::cerr << kUsage;
     return 2;
   }
-  ServerOptions options;
-  try {
-    bool help = false;
-    options = parse_server_options(option_args, environment(), &help);
-  } catch (const OptionsError& e) {
-    std::cerr << "maglev-lab lti: " << e.what() << "\n";
-    return 2;
-  }
+  const auto loaded = command_options(option_args, "lti");
+  if (!loaded) return 2;
+  const ServerOptions& options = *loaded;
   try {
     auto store = open_sqlite_store(options.database, options.migrations);
     LtiStore& lti = store->lti();

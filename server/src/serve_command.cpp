@@ -25,6 +25,16 @@ std::map<std::string, std::string> environment() {
   return env;
 }
 
+std::optional<server::ServerOptions> command_options(const std::vector<std::string>& option_args, const char* command) {
+  try {
+    bool help = false;
+    return server::parse_server_options(option_args, environment(), &help);
+  } catch (const server::OptionsError& e) {
+    std::cerr << "maglev-lab " << command << ": " << e.what() << "\n";
+    return std::nullopt;
+  }
+}
+
 int serve(int argc, char** argv) {
   using namespace maglev::server;
   std::vector<std::string> args(argv + 2, argv + argc);
@@ -86,14 +96,9 @@ int users(int argc, char** argv) {
     std::cerr << usage;
     return 2;
   }
-  ServerOptions options;
-  try {
-    bool help = false;
-    options = parse_server_options(option_args, environment(), &help);
-  } catch (const OptionsError& e) {
-    std::cerr << "maglev-lab users: " << e.what() << "\n";
-    return 2;
-  }
+  const auto loaded = command_options(option_args, "users");
+  if (!loaded) return 2;
+  const ServerOptions& options = *loaded;
   try {
     auto store = open_sqlite_store(options.database, options.migrations);
     const auto env = environment();

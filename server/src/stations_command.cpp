@@ -44,14 +44,9 @@ int stations(int argc, char** argv) {
     std::cerr << kUsage;
     return 2;
   }
-  ServerOptions options;
-  try {
-    bool help = false;
-    options = parse_server_options(parsed.options, environment(), &help);
-  } catch (const OptionsError& e) {
-    std::cerr << "maglev-lab stations: " << e.what() << "\n";
-    return 2;
-  }
+  const auto loaded = command_options(parsed.options, "stations");
+  if (!loaded) return 2;
+  const ServerOptions& options = *loaded;
   try {
     auto store = open_sqlite_store(options.database, options.migrations);
     StationStore& stations = store->stations();

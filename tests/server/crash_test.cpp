@@ -104,14 +104,7 @@ TEST(UsersCommand, CreateListResetPassword) {
   const std::string dir = mkdtemp(tmpl);
   const std::string base = std::string(MAGLEV_LAB_BIN) + " users --database " + dir + "/lab.sqlite --migrations " +
                            migrations_dir() + " --password-cost minimal ";
-  auto run = [](const std::string& cmd, int* status) {
-    std::string out;
-    FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-    char buf[512];
-    while (p && fgets(buf, sizeof buf, p)) out += buf;
-    *status = p ? pclose(p) : -1;
-    return out;
-  };
+  auto run = run_command;
   int st = 0;
   auto out = run(base + "create alice student", &st);
   EXPECT_EQ(st, 0) << out;

@@ -231,6 +231,16 @@ class Viewer {
 };
 
 // A LabServer on a free loopback port with a fresh database in a temp folder.
+// Runs a shell command; its output (stdout and stderr) and exit status.
+inline std::string run_command(const std::string& cmd, int* status) {
+  std::string out;
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  char buf[512];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  *status = p ? pclose(p) : -1;
+  return out;
+}
+
 class RunningServer {
  public:
   // minimal_hashing: argon2id at its minimal cost (fast tests); false keeps o.password_cost.
