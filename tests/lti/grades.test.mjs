@@ -11,27 +11,13 @@ import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import path from 'node:path';
 
-import { adminToken, LAB1_SPEC as spec, registrationOf, startLab, until } from './lab_server.mjs';
+import { adminToken, Jar, LAB1_SPEC as spec, registrationOf, startLab, unescapeHtml, until } from './lab_server.mjs';
 import { startPlatform, ROLES } from './platform.mjs';
 
 const need = (n) => { const v = process.env[n]; if (!v) throw new Error(`set ${n}`); return v; };
 const bin = need('MAGLEV_LAB_BIN'), migrations = need('MAGLEV_MIGRATIONS'), source = need('MAGLEV_SOURCE_DIR');
 const controller = JSON.parse(fs.readFileSync(path.join(source, 'examples/cauca_pd_table4.json'), 'utf8')).controller;
 
-class Jar {
-  constructor() { this.cookies = new Map(); }
-  take(res) {
-    for (const line of res.headers.getSetCookie()) {
-      const [pair, ...attrs] = line.split(';');
-      const eq = pair.indexOf('=');
-      const name = pair.slice(0, eq).trim(), value = pair.slice(eq + 1).trim();
-      if (value === '' || attrs.some((a) => /max-age\s*=\s*0\s*$/i.test(a))) this.cookies.delete(name);
-      else this.cookies.set(name, value);
-    }
-  }
-  header() { return [...this.cookies].map(([k, v]) => `${k}=${v}`).join('; '); }
-}
-const unescapeHtml = (s) => s.replace(/&(amp|lt|gt|quot|#39);/g, (_, e) => ({ amp: '&', lt: '<', gt: '>', quot: '"', '#39': "'" })[e]);
 async function launch(loginUrl) {
   const jar = new Jar();
   const r1 = await fetch(loginUrl, { redirect: 'manual' });

@@ -86,3 +86,24 @@ export async function until(what, pred, timeoutMs = 90000) {
     await new Promise((r) => setTimeout(r, 200));
   }
 }
+
+/** A browser's cookie jar for one site, enough for the LTI flows over plain HTTP. */
+export class Jar {
+  constructor() { this.cookies = new Map(); }
+  take(res) {
+    for (const line of res.headers.getSetCookie()) {
+      const [pair, ...attrs] = line.split(';');
+      const eq = pair.indexOf('=');
+      const name = pair.slice(0, eq).trim();
+      const value = pair.slice(eq + 1).trim();
+      const maxAge = attrs.find((a) => /max-age/i.test(a));
+      if (value === '' || (maxAge && /=\s*0\s*$/.test(maxAge))) this.cookies.delete(name);
+      else this.cookies.set(name, value);
+    }
+  }
+  header() { return [...this.cookies].map(([k, v]) => `${k}=${v}`).join('; '); }
+  has(name) { return this.cookies.has(name); }
+}
+
+/** The text of an HTML attribute value. */
+export const unescapeHtml = (s) => s.replace(/&(amp|lt|gt|quot|#39);/g, (_, e) => ({ amp: '&', lt: '<', gt: '>', quot: '"', '#39': "'" })[e]);

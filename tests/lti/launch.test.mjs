@@ -12,32 +12,13 @@
 //     platform, a registration with bad fields) is a clear page and signs nobody in.
 import assert from 'node:assert/strict';
 
-import { adminToken, registrationOf, startLab } from './lab_server.mjs';
+import { adminToken, Jar, registrationOf, startLab, unescapeHtml } from './lab_server.mjs';
 import { startPlatform, ROLES } from './platform.mjs';
 
 const bin = process.env.MAGLEV_LAB_BIN;
 const migrations = process.env.MAGLEV_MIGRATIONS;
 if (!bin || !migrations) throw new Error('set MAGLEV_LAB_BIN and MAGLEV_MIGRATIONS');
 
-// A browser's cookie jar for one site, enough for these flows.
-class Jar {
-  constructor() { this.cookies = new Map(); }
-  take(res) {
-    for (const line of res.headers.getSetCookie()) {
-      const [pair, ...attrs] = line.split(';');
-      const eq = pair.indexOf('=');
-      const name = pair.slice(0, eq).trim();
-      const value = pair.slice(eq + 1).trim();
-      const maxAge = attrs.find((a) => /max-age/i.test(a));
-      if (value === '' || (maxAge && /=\s*0\s*$/.test(maxAge))) this.cookies.delete(name);
-      else this.cookies.set(name, value);
-    }
-  }
-  header() { return [...this.cookies].map(([k, v]) => `${k}=${v}`).join('; '); }
-  has(name) { return this.cookies.has(name); }
-}
-
-const unescapeHtml = (s) => s.replace(/&(amp|lt|gt|quot|#39);/g, (_, e) => ({ amp: '&', lt: '<', gt: '>', quot: '"', '#39': "'" })[e]);
 function parseForm(html) {
   const action = /<form[^>]*\baction="([^"]*)"/.exec(html);
   assert.ok(action, `the platform's page has a form: ${html.slice(0, 300)}`);

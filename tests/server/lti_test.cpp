@@ -30,6 +30,16 @@ LtiPlatform platform() {
   return p;
 }
 
+// platform() with its endpoints, registered in the store (its id the store's).
+LtiPlatform registered_platform(Store& store) {
+  LtiPlatform p = platform();
+  p.auth_endpoint = "https://lms.example/auth";
+  p.token_endpoint = "https://lms.example/token";
+  p.jwks_url = "https://lms.example/jwks";
+  p.id = store.lti().create_platform(p);
+  return p;
+}
+
 json claims() {
   return {{"iss", "https://lms.example"},
           {"aud", "client-1"},
@@ -232,11 +242,7 @@ TEST(LtiDeepLinking, TheAnswerIsSignedForThePlatformAndALaterLaunchFindsTheAssig
   ServerOptions options;
   options.lti_key_lead_s = 0;
   LtiTool tool(*store, options, nullptr);
-  LtiPlatform p = platform();
-  p.auth_endpoint = "https://lms.example/auth";
-  p.token_endpoint = "https://lms.example/token";
-  p.jwks_url = "https://lms.example/jwks";
-  p.id = store->lti().create_platform(p);
+  const LtiPlatform p = registered_platform(*store);
   auto& courses = store->courses();
   const auto prof = store->create_user("prof", Role::student, "x", 0);
   const auto course = courses.create_course("c", prof, [] { return std::string("ABCDEFGH"); }, 0);
@@ -354,11 +360,7 @@ TEST(LtiProvision, ConcurrentFirstLaunchesMakeOneUserAndOneCourse) {
   auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
   ServerOptions options;
   LtiTool tool(*store, options, nullptr);
-  LtiPlatform p = platform();
-  p.auth_endpoint = "https://lms.example/auth";
-  p.token_endpoint = "https://lms.example/token";
-  p.jwks_url = "https://lms.example/jwks";
-  p.id = store->lti().create_platform(p);
+  const LtiPlatform p = registered_platform(*store);
   constexpr int kRounds = 20, kThreads = 12;
   for (int round = 0; round < kRounds; ++round) {
     LtiLaunch l;
