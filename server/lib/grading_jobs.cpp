@@ -141,17 +141,22 @@ void GradingJobs::run_job(const JobRecord& job) {
     grading::BatchOptions options;
     options.threads = threads_;
     options.progress = [&](std::size_t done, std::size_t total) {
+      // Called from the batch's worker threads, not always in the order of `done`: the job's
+      // progress only goes up.
+      bool persist = false;
       {
         std::lock_guard lock(mutex_);
         if (stop_) throw Abandoned{};
+        if (static_cast<std::int64_t>(done) < current_.done) return;
         current_ = {static_cast<std::int64_t>(done), static_cast<std::int64_t>(total)};
+        // In the store at every tenth (the end is written by finish_job).
+        const std::size_t decile = total > 0 ? done * 10 / total : 10;
+        if (decile > persisted_decile && done < total) {
+          persisted_decile = decile;
+          persist = true;
+        }
       }
-      // In the store at every tenth (the end is written by finish_job).
-      const std::size_t decile = total > 0 ? done * 10 / total : 10;
-      if (decile > persisted_decile && done < total) {
-        persisted_decile = decile;
-        courses.update_job_progress(job.id, static_cast<std::int64_t>(done), static_cast<std::int64_t>(total));
-      }
+      if (persist) courses.update_job_progress(job.id, static_cast<std::int64_t>(done), static_cast<std::int64_t>(total));
     };
     std::vector<grading::BatchEntry> results;
     try {
