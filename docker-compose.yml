@@ -70,6 +70,28 @@ services:
   #     - ./deploy/Caddyfile:/etc/caddy/Caddyfile:ro
   #     - caddy-data:/data
 
+  # Optional: a rig station (docs/rig-station.md), for the machine beside the rigs when the lab
+  # server runs elsewhere (another compose project on the lab PC, or this one for a test). It
+  # keeps one outbound link to the server; register it first:
+  #   docker compose exec lab maglev-lab stations add room-101   (prints its token once)
+  # and put the token in ./deploy/station.token, its rigs in ./deploy/station-rigs.json.
+  # rig-station:
+  #   image: maglev-lab:latest
+  #   restart: unless-stopped
+  #   command: ["rig-station", "--server", "ws://lab:8080", "--token-file", "/run/station.token",
+  #             "--rigs", "/etc/maglev/rigs.json", "--spool", "/data/station-spool.sqlite"]
+  #   healthcheck:
+  #     disable: true             # the image's check asks the lab server's /healthz
+  #   volumes:
+  #     - ./deploy/station.token:/run/station.token:ro
+  #     - ./deploy/station-rigs.json:/etc/maglev/rigs.json:ro
+  #     - station-data:/data        # the spool survives restarts: nothing a run did is lost
+  #   devices:
+  #     - /dev/ttyACM0:/dev/ttyACM0
+  #   group_add:
+  #     - "20"                      # the group of the serial device on the host (dialout)
+
 volumes:
   lab-data:
+  # station-data:
   # caddy-data:

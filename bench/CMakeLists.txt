@@ -22,5 +22,5 @@ target_link_libraries(grading_benchmark PRIVATE maglev_grading benchmark::benchm
 # 1 kHz, p50/p99/max over a 60 s PD run (a plain main; hardware/rig, hardware/emulator).
 if(TARGET maglev_rig AND TARGET maglev_rig_emulator_lib)
   add_executable(rig_latency_benchmark rig_latency_benchmark.cpp)
-  target_link_libraries(rig_latency_benchmark PRIVATE maglev_rig maglev_rig_emulator_lib maglev_test_paths maglev_warnings)
+  target_link_libraries(rig_latency_benchmark PRIVATE maglev_rig maglev_rig_emulator_lib maglev_server maglev_test_paths maglev_warnings)
 endif()

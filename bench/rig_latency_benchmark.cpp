@@ -7,6 +7,11 @@
 // one long run, not a repeated micro-benchmark.
 //
 //   rig_latency_benchmark [--duration-s 60] [--timeout-ms 5] [--watchdog-ms 50] [--no-realtime]
+//                         [--through-station [--uplink-delay-ms 100]]
+// (--through-station: the run is a rig station's session (server/station_runner.h), as
+// `maglev-lab rig-station` runs it: started by a start message, its loop on the rig's thread,
+// every sample and event spooled to SQLite and sent up a link whose "server" acknowledges each
+// message --uplink-delay-ms later. The latency is the station's rig path, whatever the uplink's.)
 // (--timeout-ms: the driver's missing-sample timeout, default its own; --watchdog-ms: the
 // emulated rig's command watchdog. A loaded machine that stalls the pty for longer than these
 // ends the run with a RigFault, which the benchmark reports with the samples done so far.)
@@ -18,7 +23,19 @@
 #include "maglev/rig/emulator.h"
 #include "maglev/rig/rig_plant.h"
 #include "maglev/rig/serial_link.h"
+#include "maglev/server/station_runner.h"
 #include "maglev/sim/simulated_rig.h"
+
+#include <nlohmann/json.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <deque>
+#include <filesystem>
+#include <mutex>
+#include <optional>
+#include <thread>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -26,20 +43,107 @@
 #include <sstream>
 #include <string>
 
+namespace {
+
+// The same run as a rig station's session, its uplink acknowledging every message after
+// uplink_delay_ms (a thread plays the server).
+int station_run(maglev::rig::Emulator& emulator, nlohmann::json doc, double duration_s, double timeout_ms, bool realtime,
+                double uplink_delay_ms) {
+  using namespace maglev;
+  using clock = std::chrono::steady_clock;
+  const std::string spool = "/tmp/rig-latency-station-" + std::to_string(getpid()) + ".sqlite";
+  rig::RigConfig cfg;
+  cfg.id = "bench";
+  cfg.device = emulator.pty_path();
+  cfg.preset = doc["plant"]["preset"];
+  server::StationRunnerOptions o;
+  o.spool = spool;
+  o.realtime_priority = realtime ? 10 : 0;
+  if (timeout_ms > 0) o.sample_timeout_periods = timeout_ms * 1e-3 / doc["sample_time_s"].get<double>();
+  o.log = [](const std::string& line) { std::fprintf(stderr, "station: %s\n", line.c_str()); };
+  server::StationRunner station({cfg}, o);
+  std::mutex mutex;
+  std::deque<std::pair<clock::time_point, std::string>> up;   // what the "server" received
+  std::atomic<bool> ended{false}, stop{false};
+  std::atomic<long> messages{0};
+  station.link_up([&](std::string text) {
+    std::lock_guard lock(mutex);
+    up.emplace_back(clock::now() + std::chrono::microseconds(static_cast<long>(uplink_delay_ms * 1000)), std::move(text));
+  });
+  std::thread server([&] {
+    while (!stop) {
+      std::optional<std::string> m;
+      {
+        std::lock_guard lock(mutex);
+        if (!up.empty() && up.front().first <= clock::now()) {
+          m = std::move(up.front().second);
+          up.pop_front();
+        }
+      }
+      if (!m) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        continue;
+      }
+      ++messages;
+      const auto j = nlohmann::json::parse(*m);
+      if (j.contains("seq")) station.on_message(nlohmann::json{{"type", "ack"}, {"seq", j["seq"]}}.dump());
+      if (j["type"] == "ended") ended = true;
+    }
+  });
+  for (int i = 0; i < 300 && station.rigs_message()["rigs"][0]["state"] != "online"; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::printf("rig latency benchmark through a rig station: PD (Table 4) at %.0f Hz for %.0f s over %s, uplink %.0f ms each way\n",
+              1.0 / doc["sample_time_s"].get<double>(), duration_s, emulator.pty_path().c_str(), uplink_delay_ms);
+  station.on_message(nlohmann::json{{"type", "start"}, {"run", 1}, {"session", "bench"}, {"rig", "bench"}, {"document", doc}}.dump());
+  const auto t0 = clock::now();
+  while (!ended && clock::now() - t0 < std::chrono::duration<double>(duration_s + 30)) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  for (int i = 0; i < 100 && station.spooled() > 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  stop = true;
+  server.join();
+  const auto lat = station.last_latency("bench");
+  const long spooled = static_cast<long>(station.spooled());
+  station.shutdown();
+  std::filesystem::remove(spool);
+  std::filesystem::remove(spool + "-wal");
+  std::filesystem::remove(spool + "-shm");
+  const rig::EmulatorStats es = emulator.stats();
+  if (lat.is_null()) {
+    std::printf("the run did not end\n");
+    return 1;
+  }
+  std::printf("samples: %ld commands received by the rig; %ld messages up the link, %ld left in the spool\n",
+              es.commands_received, messages.load(), spooled);
+  std::printf("sample-in -> command-out latency: p50 %.1f us, p99 %.1f us, max %.1f us, mean %.1f us (%ld samples)\n",
+              lat["p50_s"].get<double>() * 1e6, lat["p99_s"].get<double>() * 1e6, lat["max_s"].get<double>() * 1e6,
+              lat["mean_s"].get<double>() * 1e6, lat["count"].get<long>());
+  std::printf("emulator: %ld ticks, %ld late ticks, %ld ticks without the previous sample's command (late commands)\n",
+              es.ticks, es.late_ticks, es.stale_ticks);
+  std::printf("p99 target < 500 us: %s\n", lat["p99_s"].get<double>() < 500e-6 ? "met" : "NOT met");
+  emulator.stop();
+  return 0;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   using namespace maglev;
   double duration_s = 60.0;
   double timeout_ms = 0.0;   // 0: the driver's default (3 sample periods, at least 5 ms)
   bool realtime = true;
   int watchdog_ms = 50;
+  bool through_station = false;
+  double uplink_delay_ms = 100.0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--duration-s" && i + 1 < argc) duration_s = std::atof(argv[++i]);
     else if (a == "--timeout-ms" && i + 1 < argc) timeout_ms = std::atof(argv[++i]);
     else if (a == "--no-realtime") realtime = false;
     else if (a == "--watchdog-ms" && i + 1 < argc) watchdog_ms = std::atoi(argv[++i]);
+    else if (a == "--through-station") through_station = true;
+    else if (a == "--uplink-delay-ms" && i + 1 < argc) uplink_delay_ms = std::atof(argv[++i]);
     else {
-      std::fprintf(stderr, "usage: rig_latency_benchmark [--duration-s 60] [--timeout-ms 5] [--watchdog-ms 50] [--no-realtime]\n");
+      std::fprintf(stderr, "usage: rig_latency_benchmark [--duration-s 60] [--timeout-ms 5] [--watchdog-ms 50] [--no-realtime]\n"
+                           "                             [--through-station [--uplink-delay-ms 100]]\n");
       return 2;
     }
   }
@@ -60,6 +164,7 @@ int main(int argc, char** argv) {
   eo.watchdog_ms = watchdog_ms;
   rig::Emulator emulator(eo);
   emulator.start();
+  if (through_station) return station_run(emulator, doc, duration_s, timeout_ms, realtime, uplink_delay_ms);
 
   rig::SerialLink link(emulator.pty_path(), 115200);
   const rig::RigHello hello = rig::handshake(link);

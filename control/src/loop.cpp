@@ -76,6 +76,18 @@ bool Loop::step() {
   return true;
 }
 
+bool Loop::record(std::span<const double> row) {
+  if (row.size() != trace_.columns())
+    throw ParameterError("a recorded sample has " + std::to_string(row.size()) + " values; the trace has " +
+                         std::to_string(trace_.columns()) + " columns");
+  if (k_ >= samples_) return false;
+  reserve();
+  started_ = true;
+  trace_.append(row);
+  ++k_;
+  return true;
+}
+
 void Loop::run() {
   start();
   while (step()) {

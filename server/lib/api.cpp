@@ -163,6 +163,7 @@ App::~App() = default;
 void App::set_grading_jobs(GradingJobs* jobs) { lab_->grading_jobs = jobs; }
 void App::set_score_outbox(ScoreOutbox* outbox) { lab_->scores = outbox; }
 void App::set_rigs(RigManager* rigs) { lab_->rigs = rigs; }
+RigManager* App::rigs() { return lab_->rigs; }
 SessionManager& App::sessions() { return lab_->sessions; }
 ServerMetrics& App::metrics() { return lab_->metrics; }
 LtiTool& App::lti() { return *lti_; }
@@ -389,6 +390,15 @@ std::int64_t App::authorize_station(const Request& req, Response* refusal) {
 }
 
 StationRegistry& App::station_links() { return lab_->station_links; }
+
+std::string App::station_name(std::int64_t station_id) {
+  try {
+    const auto s = lab_->store.stations().find_station(station_id);
+    return s ? s->name : std::string();
+  } catch (const std::exception&) {
+    return "";
+  }
+}
 
 bool App::station_live(std::int64_t station_id) {
   try {

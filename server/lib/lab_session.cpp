@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 namespace maglev::server {
 
@@ -19,7 +20,7 @@ namespace {
 // A running session's new samples go to the store this often. Half a second, so that with the
 // writer's own delay a crash still loses at most the last second (the crash test shows it).
 constexpr auto kFlushInterval = std::chrono::milliseconds(500);
-// Changes asked of a source-paced session that its thread has not applied yet.
+// Changes sent to a rig station that it has not answered yet.
 constexpr std::size_t kMaxPendingChanges = 16;
 // An ended session is forgotten this long after its end.
 constexpr auto kForgetAfter = std::chrono::seconds(60);
@@ -42,7 +43,7 @@ const char* to_string(SessionState state) {
 LabSession::LabSession(SessionContext context, config::Experiment experiment, std::unique_ptr<SampleSource> source)
     : ctx_(context),
       source_(std::move(source)),
-      paced_by_source_(source_->pacing() == SampleSource::Pacing::own_samples),
+      remote_(source_->pacing() == SampleSource::Pacing::remote),
       rig_id_(source_->rig_id()),
       rig_range_(source_->command_range()) {
   run_ = std::make_unique<LiveRun>(std::move(experiment), source_->take_plant());   // reserves nothing
@@ -107,7 +108,6 @@ json LabSession::status() {
   if (ended()) j["reason"] = reason_;
   if (!ended() && stop_request_) {
     j["stopping"] = true;
-    j["stop_at_sample"] = stop_at_;
   }
   return j;
 }
@@ -152,9 +152,9 @@ void LabSession::admit(std::string id, std::int64_t owner_id, std::int64_t run_i
 void LabSession::prepare() {
   std::lock_guard lock(mutex_);
   // The trace is reserved (and its first pages mapped) here, on the caller's thread. A
-  // wall-clock session is started too (its first measurement); a source-paced one waits for
-  // its source's sample 0 (start_sampling).
-  if (paced_by_source_) run_->loop().reserve();
+  // wall-clock session is started too (its first measurement); a remote one records the rows
+  // its station uploads.
+  if (remote_) run_->loop().reserve();
   else run_->loop().start();
 }
 
@@ -173,6 +173,10 @@ void LabSession::start() {
   next_flush_ = now + kFlushInterval;
   last_action_ = now;
   add_event({{"event", "started"}, {"sample", 0}});
+  if (remote_) {
+    remote_started_ = source_->remote_start(run_id_, id_, run_->experiment().document, weak_from_this());
+    if (!remote_started_) finish(SessionState::fault, "the rig's station is not connected: the run did not start");
+  }
 }
 
 void LabSession::pause() {
@@ -208,30 +212,31 @@ json LabSession::stop(const std::string& reason) {
     std::lock_guard lock(mutex_);
     if (ended())
       throw DomainError(ErrorKind::conflict, std::string("session has already ended (") + to_string(state_) + ")");
-    if (runner_active_) {
-      // The source's thread is waiting for the next sample: it ends the session there.
+    if (remote_ && remote_started_) {
+      // The station ends it at a sample it chooses and reports (remote_ended).
       if (!stop_request_) {
         stop_request_ = reason;
-        stop_at_ = published_ + 1;
+        source_->remote_stop(run_id_, reason);
       }
       last_action_ = clock_type::now();
     } else {
-      if (state_ == SessionState::running && !paced_by_source_) advance(clock_type::now());
+      if (state_ == SessionState::running && !remote_) advance(clock_type::now());
       if (!ended()) finish(SessionState::stopped, reason);
     }
   }
   json status = this->status();
-  if (!status.contains("stop_at_sample")) status["stop_at_sample"] = status["samples_done"];
+  if (remote_ && status.value("stopping", false)) status["pending"] = true;
+  else if (!status.contains("stop_at_sample")) status["stop_at_sample"] = status["samples_done"];
   return status;
 }
 
 void LabSession::shut_down() {
   std::lock_guard lock(mutex_);
   if (ended()) return;
-  // A source's thread that still steps the session ends it itself (RigManager::shutdown runs
-  // first and waits for it); one that never started it leaves it to us.
-  if (runner_active_) {
-    stop_request_ = "server shut down";
+  if (remote_ && remote_started_) {
+    // The station ends its run (and uploads it); here the session is over.
+    source_->remote_stop(run_id_, "the lab server shut down");
+    finish(SessionState::stopped, "server shut down");
     return;
   }
   finish(SessionState::stopped, "server shut down");
@@ -240,6 +245,7 @@ void LabSession::shut_down() {
 void LabSession::record_change(PreparedChange&& change, long sample) {
   json recorded = change.recorded;
   run_->install_change(std::move(change));
+  if (remote_) return;   // not started on its station: changes wait for the start
   RunChange rc{sample, unix_ms(), recorded};
   StoreWriter::Job job;
   job.kind = StoreWriter::Job::Kind::change;
@@ -256,23 +262,35 @@ json LabSession::change(const json& change) {
     throw DomainError(ErrorKind::conflict,
                       std::string("session has ended (") + to_string(state_) + "); nothing to change");
   const auto now = clock_type::now();
-  if (state_ == SessionState::running && !paced_by_source_) advance(now);   // the change lands at the current sample
+  if (state_ == SessionState::running && !remote_) advance(now);   // the change lands at the current sample
   if (ended()) throw DomainError(ErrorKind::conflict, "session ended before the change");
   if (stop_request_) throw DomainError(ErrorKind::conflict, "the session is stopping; nothing to change");
+  if (remote_) {
+    if (!remote_started_)
+      throw DomainError(ErrorKind::conflict, "a session on a rig station's rig changes only while it runs: start it first");
+    if (remote_changes_waiting_ >= kMaxPendingChanges)
+      throw DomainError(ErrorKind::busy,
+                        "the station has " + std::to_string(kMaxPendingChanges) + " changes not answered yet", 1);
+    // Checked here (a bad change is refused at once, naming the field); the station checks it
+    // again and applies it at the sample it reaches (remote_changed).
+    PreparedChange prepared = run_->prepare_change(change, published_ + 1);
+    json recorded = prepared.recorded;
+    ++remote_changes_waiting_;
+    source_->remote_change(run_id_, ++change_seq_, change);
+    last_action_ = now;
+    recorded["requested_at_sample"] = published_;
+    recorded["change_seq"] = change_seq_;
+    recorded["pending"] = true;
+    return recorded;
+  }
   const long requested_at = published_;
-  const bool queued = runner_active_;
-  const long sample = queued ? requested_at + 1 : requested_at;
-  if (queued && pending_changes_.size() >= kMaxPendingChanges)
-    throw DomainError(ErrorKind::busy,
-                      "the rig has " + std::to_string(kMaxPendingChanges) + " changes waiting for its next sample", 1);
+  const long sample = requested_at;
   PreparedChange prepared = run_->prepare_change(change, sample);   // throws ConfigError, nothing changed
   json recorded = prepared.recorded;
-  if (queued) pending_changes_.push_back({std::move(prepared), sample});
-  else record_change(std::move(prepared), sample);
+  record_change(std::move(prepared), sample);
   last_action_ = now;
   recorded["sample"] = sample;
   recorded["requested_at_sample"] = requested_at;
-  if (queued) recorded["pending"] = true;
   return recorded;
 }
 
@@ -306,13 +324,17 @@ json LabSession::add_viewer(std::weak_ptr<Viewer> viewer) {
 // ---------------------------------------------------------------- the scheduler
 
 void LabSession::tick(time_point) {
-  if (paced_by_source_) return;   // its source's thread watches it (step_sampling, idle_check)
   std::lock_guard lock(mutex_);
   const auto now = clock_type::now();   // once the lock is held
   if (ended()) return;
   const auto& options = ctx_.options;
   try {
-    if (!storage_fault_.empty()) {
+    if (remote_ && state_ == SessionState::running) {
+      // The station's rows arrive by its link: they go to the viewers at the frame rate, and a
+      // session nobody watches is stopped (at the station's next sample).
+      if (now >= next_frame_) send_frame(now);
+      watch_viewers(now);
+    } else if (!storage_fault_.empty()) {
       finish(SessionState::fault, storage_fault_);
     } else if (state_ == SessionState::running) {
       advance(now);
@@ -328,14 +350,12 @@ void LabSession::tick(time_point) {
         finish(SessionState::fault, std::string("internal error: ") + config::excerpt(e.what(), 300));
       } catch (...) {
         state_ = SessionState::fault;
-        finished_ = true;
       }
     }
   }
 }
 
 bool LabSession::forgettable(time_point now) {
-  if (paced_by_source_ && !finished_) return false;   // never wait for a rig thread's lock
   std::lock_guard lock(mutex_);
   return ended() && now - ended_at_ > kForgetAfter;
 }
@@ -443,6 +463,7 @@ void LabSession::broadcast(std::shared_ptr<const std::string> message, bool bina
 }
 
 void LabSession::flush() {
+  if (remote_) return;   // the station's upload stores the run (StationHub)
   const long to = published_;
   if (to <= flushed_to_) return;
   auto chunk = std::make_shared<TraceChunk>(trace_chunk(run_->loop().trace(), flushed_to_, to - flushed_to_));
@@ -469,14 +490,13 @@ void LabSession::finish(SessionState state, const std::string& reason) {
   state_ = state;
   reason_ = reason;
   ended_at_ = now;
-  finished_ = true;
   stop_request_.reset();
-  pending_changes_.clear();
   --ctx_.metrics.sessions_live;
   flush();
   const auto& loop = run_->loop();
   json metrics = nullptr;
   if (published_ >= 2) metrics = config::metrics_to_json(loop.metrics(run_->experiment().metrics_options));
+  if (remote_ && remote_metrics_.is_object()) metrics = remote_metrics_;   // the station's, with its rig's counters
   if (json extra = source_->extra_metrics(); extra.is_object()) {
     if (metrics.is_null()) metrics = json::object();
     metrics.update(extra);
@@ -484,12 +504,14 @@ void LabSession::finish(SessionState state, const std::string& reason) {
   // A run whose trace lost a chunk says how much of it is stored: the samples before that chunk.
   const long stored = storage_fault_.empty() ? published_ : std::min(published_, storage_fault_sample_);
   RunFinish f{to_string(state), reason, metrics, stored, late_ticks_, unix_ms()};
-  StoreWriter::Job job;
-  job.kind = StoreWriter::Job::Kind::finish;
-  job.run_id = run_id_;
-  job.bytes = 1024;
-  job.run = [run_id = run_id_, f](Store& st) { st.finish_run(run_id, f); };
-  ctx_.writer.enqueue(std::move(job));
+  if (!remote_ || !remote_started_) {   // else the station's upload stores its end
+    StoreWriter::Job job;
+    job.kind = StoreWriter::Job::Kind::finish;
+    job.run_id = run_id_;
+    job.bytes = 1024;
+    job.run = [run_id = run_id_, f](Store& st) { st.finish_run(run_id, f); };
+    ctx_.writer.enqueue(std::move(job));
+  }
   add_event({{"event", "stopped"},
              {"sample", published_},
              {"outcome", to_string(state)},
@@ -514,7 +536,7 @@ void LabSession::storage_lost(const std::string& error, std::int64_t first_sampl
   storage_fault_sample_ = static_cast<long>(first_sample);
 }
 
-// ---------------------------------------------------------------- a source-paced session
+// ---------------------------------------------------------------- a rig's session: nobody watching
 
 void LabSession::watch_viewers(time_point now) {
   bool any = false;
@@ -529,102 +551,67 @@ void LabSession::watch_viewers(time_point now) {
     char buf[160];
     std::snprintf(buf, sizeof buf, "no viewer for %g s on the physical rig %s: stopped and the rig made safe", limit_s,
                   rig_id_.c_str());
+    if (remote_) {
+      if (!stop_request_) {
+        stop_request_ = buf;
+        source_->remote_stop(run_id_, buf);
+      }
+      return;
+    }
     finish(SessionState::stopped, buf);
   }
 }
 
-bool LabSession::between_samples() {
+}  // namespace maglev::server
+
+namespace maglev::server {
+
+// ---------------------------------------------------------------- a remote session
+
+void LabSession::remote_rows(std::int64_t first, std::int64_t count, std::int64_t columns, const unsigned char* data) {
+  std::lock_guard lock(mutex_);
+  if (ended() || !remote_started_ || static_cast<std::size_t>(columns) != columns_.size()) return;
   auto& loop = run_->loop();
-  const long k = loop.samples_done();   // the sample the loop goes on with
+  std::vector<double> row(static_cast<std::size_t>(columns));
   const long before = published_;
-  published_ = k;
-  ctx_.metrics.samples += k - before;
-  if (k > 0 && k > before) note_events(k - 1);
-  const auto now = clock_type::now();
-  if (k >= loop.samples_total()) {
-    finish(SessionState::completed, "");
-    return false;
+  for (std::int64_t i = 0; i < count; ++i) {
+    const std::int64_t k = first + i;
+    if (k < published_) continue;   // already recorded (a repeated upload)
+    if (k > published_) break;      // a gap: never sent by a station that sends in order
+    std::memcpy(row.data(), data + static_cast<std::size_t>(i * columns) * sizeof(double), row.size() * sizeof(double));
+    if (!loop.record(row)) break;
+    published_ = loop.samples_done();
+    note_events(k);
   }
-  if (!storage_fault_.empty()) {
-    finish(SessionState::fault, storage_fault_);
-    return false;
-  }
-  if (stop_request_) {
-    const std::string reason = *stop_request_;
-    finish(SessionState::stopped, reason);   // lands at sample k (the stop_at_ it was promised)
-    return false;
-  }
-  while (!pending_changes_.empty()) {
-    auto p = std::move(pending_changes_.front());
-    pending_changes_.pop_front();
-    record_change(std::move(p.change), k);
-  }
-  if (k % 50 == 0) {
-    watch_viewers(now);
-    if (ended()) return false;
-  }
-  if (now >= next_frame_) send_frame(now);
-  if (now >= next_flush_) {
-    flush();
-    next_flush_ = now + kFlushInterval;
-  }
-  return true;
+  ctx_.metrics.samples += published_ - before;
 }
 
-bool LabSession::start_sampling() {
-  {
-    std::lock_guard lock(mutex_);
-    if (ended()) return false;
-    if (stop_request_) {
-      finish(SessionState::stopped, *stop_request_);
-      return false;
-    }
-    runner_active_ = true;   // from here on only this thread touches the loop
-  }
-  try {
-    run_->loop().start();   // waits for the source's sample 0, without the lock
-  } catch (const std::exception& e) {
-    std::lock_guard lock(mutex_);
-    finish(SessionState::fault, e.what());
-    return false;
-  }
+void LabSession::remote_changed(std::int64_t sample, const json& recorded, std::int64_t) {
   std::lock_guard lock(mutex_);
-  return between_samples();
+  if (remote_changes_waiting_ > 0) --remote_changes_waiting_;
+  if (ended()) return;
+  run_->note_applied(recorded);
+  add_event({{"event", "changed"}, {"sample", sample}, {"change", recorded}});
 }
 
-bool LabSession::step_sampling() {
-  {
-    std::lock_guard lock(mutex_);
-    if (ended()) return false;
-  }
-  try {
-    run_->loop().step();   // sends the command, waits for the source's next sample: no lock held
-  } catch (const std::exception& e) {
-    std::lock_guard lock(mutex_);
-    published_ = run_->loop().samples_done();
-    if (!ended()) finish(SessionState::fault, e.what());
-    return false;
-  }
+void LabSession::remote_change_refused(std::int64_t change_seq, const std::string& error) {
   std::lock_guard lock(mutex_);
-  return between_samples();
+  if (remote_changes_waiting_ > 0) --remote_changes_waiting_;
+  if (ended()) return;
+  add_event({{"event", "change_refused"}, {"sample", published_}, {"change_seq", change_seq}, {"error", error}});
 }
 
-bool LabSession::idle_check() {
+void LabSession::remote_ended(const std::string& outcome, const std::string& reason, const json& metrics) {
   std::lock_guard lock(mutex_);
-  if (ended()) return false;
-  if (!storage_fault_.empty()) {
-    finish(SessionState::fault, storage_fault_);
-    return false;
-  }
-  const double idle_s = ctx_.options.idle_timeout_s;
-  if (state_ == SessionState::created && clock_type::now() - last_action_ > std::chrono::duration<double>(idle_s)) {
-    finish(SessionState::stopped, "idle for more than " + std::to_string(idle_s) + " s");
-    return false;
-  }
-  return true;
+  if (ended()) return;
+  remote_metrics_ = metrics;
+  const SessionState st = outcome == "completed" ? SessionState::completed
+                          : outcome == "stopped" ? SessionState::stopped
+                                                 : SessionState::fault;
+  finish(st, reason);
 }
 
-void LabSession::fault(const std::string& reason) {
+void LabSession::remote_lost(const std::string& reason) {
   std::lock_guard lock(mutex_);
   if (!ended()) finish(SessionState::fault, reason);
 }

@@ -98,6 +98,12 @@ void LiveRun::install_change(PreparedChange&& change) {
   }
 }
 
+void LiveRun::note_applied(const json& recorded) {
+  const std::string kind = recorded.value("kind", "");
+  if (kind == "reference" && recorded.contains("reference")) reference_json_ = recorded["reference"];
+  if (kind == "controller" && recorded.contains("controller")) controller_json_ = recorded["controller"];
+}
+
 std::unique_ptr<LiveRun> replay_run(const json& document, const std::vector<RunChange>& changes, long samples) {
   config::ParseOptions options = sim::parse_options();
   options.max_duration_s = 1e9;   // a stored run is replayed whatever today's session limit

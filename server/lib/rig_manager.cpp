@@ -1,8 +1,9 @@
 // RigManager: the physical rigs' threads, their sessions and their queues (see rig_manager.h).
 #include "maglev/server/rig_manager.h"
 
-#include "maglev/rig/rig_device.h"
-#include "rig_source.h"
+#include "maglev/config/json_text.h"
+#include "maglev/server/station_store.h"
+#include "station_source.h"
 #include "thread_name.h"
 
 #include <cmath>
@@ -13,6 +14,7 @@
 #include <sched.h>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <thread>
 
 namespace maglev::server {
@@ -21,10 +23,6 @@ using nlohmann::json;
 using clock_type = std::chrono::steady_clock;
 
 namespace {
-
-std::string firmware_text(const rig::RigHello& h) {
-  return std::to_string(h.fw_major) + "." + std::to_string(h.fw_minor) + "." + std::to_string(h.fw_patch);
-}
 
 bool same_experiment(const json& a, const json& b) {
   for (const char* k : {"plant", "controller", "reference", "sample_time_s", "duration_s"})
@@ -36,78 +34,126 @@ bool same_experiment(const json& a, const json& b) {
 
 struct RigManager::Rig {
   rig::RigConfig config;
-  mutable std::mutex mutex;                 // everything below but the thread
-  std::condition_variable wake;
-  rig::RigDevice device;                    // the link and its lifecycle; driven by the rig thread only
+  mutable std::mutex mutex;                 // everything below
+  // Its station: this server's own (station_id kOwnStation, no name: the rig's id is its own)
+  // or a rig station's (the id is rig@station), its id there, and its state as it reported it.
+  std::int64_t station_id = 0;
+  std::string station, local_id;
+  bool station_up = false;
+  std::string station_reason = "its rig station has not connected since the lab server started";
+  json remote = json::object();
   bool in_service = true;
   RigQueue queue;
   std::shared_ptr<LabSession> session;      // the live session on the rig, if any
-  std::thread thread;
 
-  Rig(rig::RigConfig c, double idle_s) : config(std::move(c)), device(config), queue(config.slot_s, idle_s) {}
-  bool online() const { return device.configured(); }
+  Rig(rig::RigConfig c, double idle_s) : config(std::move(c)), queue(config.slot_s, idle_s) {}
+  bool own() const { return station.empty(); }
+  bool online() const { return station_up && remote.value("state", "offline") != "offline"; }
+  std::string offline_reason() const {
+    if (!station_up) return station_reason;
+    const std::string why = remote.value("reason", "");
+    return why.empty() ? "offline at its rig station " + station : why;
+  }
+  // The rig's own numbers: its firmware, sample period and command range (null while unknown).
+  json reported(const char* key) const {
+    if (!remote.contains(key) || remote[key].is_null() || (remote[key].is_string() && remote[key] == "")) return nullptr;
+    return remote[key];
+  }
 };
 
 RigManager::RigManager(std::vector<rig::RigConfig> rigs, SessionManager& sessions, Store& store,
                        const ServerOptions& options)
-    : sessions_(sessions), store_(store), options_(options) {
-  for (auto& c : rigs) rigs_.push_back(std::make_unique<Rig>(std::move(c), options_.rig_idle_s));
-  for (auto& r : rigs_) {
-    Rig* p = r.get();
-    r->thread = std::thread([this, p] { rig_loop(*p); });
+    : sessions_(sessions), store_(store), options_(options), hub_(store, sessions.writer()) {
+  // The rigs of this server's own rig file run on a rig station in this process: the same
+  // runner as `maglev-lab rig-station`'s, linked to the hub by function calls instead of a
+  // WebSocket. Its spool is a file beside the database.
+  if (!rigs.empty()) {
+    std::vector<rig::RigConfig> configs = rigs;
+    for (auto& c : rigs) {
+      auto r = std::make_unique<Rig>(c, options_.rig_idle_s);
+      r->station_id = kOwnStation;
+      r->local_id = c.id;
+      rigs_.push_back(std::move(r));
+    }
+    StationRunnerOptions ro;
+    ro.spool = options_.database == ":memory:" ? std::filesystem::path(":memory:")
+                                               : std::filesystem::path(options_.database + ".rig-spool");
+    ro.sample_timeout_periods = options_.rig_sample_timeout_periods;
+    ro.realtime_priority = options_.rig_realtime_priority;
+    ro.log = [](const std::string& line) { std::fprintf(stderr, "maglev-lab: %s\n", line.c_str()); };
+    own_station_ = std::make_unique<StationRunner>(std::move(configs), ro);
+    StationHello hello;
+    hello.protocol = kStationProtocol;
+    hello.rigs = own_station_->rig_list();
+    station_connected(kOwnStation, "", hello, 1, [runner = own_station_.get()](std::string text) {
+      if (const std::string why = runner->on_message(text); !why.empty())
+        std::fprintf(stderr, "maglev-lab: this server's rig station refused %s\n", why.c_str());
+    });
+    own_station_->link_up([this](std::string text) {
+      if (const std::string why = station_message(kOwnStation, 1, text); !why.empty())
+        std::fprintf(stderr, "maglev-lab: a message of this server's rig station was refused: %s\n", why.c_str());
+    });
   }
+  // The registered stations' rigs, offline until their station connects (from its last hello).
+  try {
+    for (const auto& st : store_.stations().list_stations()) {
+      if (st.revoked_at_ms || st.last_hello.empty()) continue;
+      try {
+        const StationHello h = parse_station_hello(st.last_hello);
+        std::lock_guard lock(rigs_mutex_);
+        for (const auto& rig : h.rigs) station_rig(st.id, st.name, rig["id"], rig["preset"]);
+      } catch (const std::exception&) {
+        // a hello this version does not read: its rigs appear when the station connects
+      }
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "maglev-lab: the rig stations could not be read: %s\n", config::excerpt(e.what(), 300).c_str());
+  }
+  housekeeping_ = std::thread([this] { housekeeping(); });
 }
 
 RigManager::~RigManager() { shutdown(); }
 
 void RigManager::shutdown() {
   if (stopping_.exchange(true)) return;
-  for (auto& r : rigs_) {
-    std::shared_ptr<LabSession> s;
-    {
-      std::lock_guard lock(r->mutex);
-      s = r->session;
-    }
-    if (s) {
-      try {
-        s->stop("server shut down");
-      } catch (const DomainError&) {
-        // already ended
-      }
-    }
-    r->wake.notify_all();
-  }
-  for (auto& r : rigs_)
-    if (r->thread.joinable()) r->thread.join();
+  if (housekeeping_.joinable()) housekeeping_.join();
+  // Its own rigs' runs end stopped, the rigs go safe, and their ends are stored (the in-process
+  // link stays up until the runner has sent them); a rig station's runs are stopped by
+  // SessionManager::shutdown.
+  if (own_station_) own_station_->shutdown("server shut down");
+}
+
+std::vector<RigManager::Rig*> RigManager::all_rigs() const {
+  std::lock_guard lock(rigs_mutex_);
+  std::vector<Rig*> out;
+  for (const auto& r : rigs_) out.push_back(r.get());
+  return out;
 }
 
 RigManager::Rig& RigManager::find(const std::string& id) {
+  std::lock_guard lock(rigs_mutex_);
   for (auto& r : rigs_)
     if (r->config.id == id) return *r;
   throw DomainError(ErrorKind::not_found, "no physical rig '" + config::excerpt(id) + "' on this server (GET /api/rigs lists them)");
-}
-
-void RigManager::sleep_for(std::chrono::milliseconds d) {
-  const auto until = clock_type::now() + d;
-  while (!stopping_ && clock_type::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(20));
 }
 
 json RigManager::describe_locked(const Rig& r, const User& viewer) const {
   const auto now = clock_type::now();
   const bool staff = viewer.role != Role::student;
   const auto holder = r.queue.holder();
-  const auto hello = r.device.hello();
-  std::string state = !r.in_service ? "out_of_service" : !r.online() ? "offline" : (r.session || holder) ? "busy" : "online";
+  const bool remote_busy = r.remote.value("state", "") == "busy";
+  std::string state = !r.in_service ? "out_of_service" : !r.online() ? "offline" : (r.session || holder || remote_busy) ? "busy" : "online";
   json j = {{"id", r.config.id},
+            {"station", r.own() ? json(nullptr) : json(r.station)},
             {"preset", r.config.preset},
             {"description", r.config.description},
             {"state", state},
-            {"reason", r.online() ? "" : r.device.state_reason()},
+            {"reason", r.online() ? "" : r.offline_reason()},
             {"in_service", r.in_service},
-            {"firmware", hello ? json(firmware_text(*hello)) : json(nullptr)},
-            {"sample_time_s", hello ? json(hello->sample_period_s()) : json(nullptr)},
-            {"command_min", hello ? json(hello->command_min) : json(nullptr)},
-            {"command_max", hello ? json(hello->command_max) : json(nullptr)},
+            {"firmware", r.reported("firmware")},
+            {"sample_time_s", r.reported("sample_time_s")},
+            {"command_min", r.reported("command_min")},
+            {"command_max", r.reported("command_max")},
             {"slot_s", r.config.slot_s},
             {"gating", r.config.gating},
             {"you_hold", holder && holder->user_id == viewer.id},
@@ -122,22 +168,18 @@ json RigManager::describe_locked(const Rig& r, const User& viewer) const {
     json q = json::array();
     for (const auto& e : r.queue.waiting()) q.push_back(e.username);
     j["queue"] = q;
-    j["device"] = r.config.device;
-    if (const auto counters = r.device.link_counters()) {
-      const auto& c = *counters;
-      j["link"] = {{"frames_ok", c.frames_ok},           {"crc_errors", c.crc_errors},
-                   {"framing_errors", c.framing_errors}, {"version_errors", c.version_errors},
-                   {"unknown_types", c.unknown_types},   {"bytes_discarded", c.bytes_discarded},
-                   {"bytes_received", c.bytes_received}, {"frames_sent", c.frames_sent}};
-    }
+    j["device"] = r.own() ? json(r.config.device) : json(nullptr);
+    if (r.own() && own_station_)
+      if (json link = own_station_->rig_link(r.local_id); !link.is_null()) j["link"] = std::move(link);
   }
   return j;
 }
 
 json RigManager::list(const User& viewer) {
   json out = json::array();
-  for (auto& r : rigs_) {
+  for (Rig* r : all_rigs()) {
     std::lock_guard lock(r->mutex);
+    settle(*r);
     out.push_back(describe_locked(*r, viewer));
   }
   return out;
@@ -146,15 +188,28 @@ json RigManager::list(const User& viewer) {
 json RigManager::describe(const User& viewer, const std::string& rig_id) {
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
+  settle(r);
   return describe_locked(r, viewer);
 }
 
 json RigManager::join(const User& user, const std::string& rig_id) {
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
+  settle(r);
   if (!r.in_service) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is out of service; its queue is closed");
   r.queue.join(user.id, user.username, clock_type::now());
   return describe_locked(r, user);
+}
+
+void RigManager::settle(Rig& r) {
+  if (r.session && !r.session->live()) {
+    const auto s = std::move(r.session);
+    r.session.reset();
+    r.queue.set_active(false, clock_type::now());
+    // The browser gone (no viewer for rig_viewer_timeout_s): its holder has left, the slot goes on.
+    if (s->end_reason().rfind("no viewer", 0) == 0) r.queue.leave(s->owner_id(), clock_type::now());
+  }
+  if (auto rel = r.queue.expire(clock_type::now())) release(r, *rel);
 }
 
 void RigManager::release(Rig& r, const RigQueue::Release& why) {
@@ -173,6 +228,7 @@ void RigManager::release(Rig& r, const RigQueue::Release& why) {
 json RigManager::leave(const User& user, const std::string& rig_id) {
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
+  settle(r);
   if (r.queue.position(user.id) < 0) throw DomainError(ErrorKind::conflict, "you are not in the queue of rig " + rig_id);
   if (auto rel = r.queue.leave(user.id, clock_type::now())) release(r, *rel);
   return describe_locked(r, user);
@@ -219,129 +275,152 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
                                                        config::Experiment experiment, bool start) {
   Rig& r = find(rig_id);
   std::unique_lock lock(r.mutex);
+  settle(r);
   if (!r.in_service) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is out of service");
   const auto holder = r.queue.holder();
   if (!holder || holder->user_id != user.id)
     throw DomainError(ErrorKind::conflict, "rig " + rig_id + ": you do not hold its slot (POST /api/rigs/" + rig_id +
                                 "/queue asks for it; position " + std::to_string(r.queue.position(user.id)) + ")");
-  if (!r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.device.state_reason());
+  if (!r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.offline_reason());
   if (r.session) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " already runs a session (" + r.session->id() + ")");
-  // What the rig is and runs at: its preset (the rig file's) and its sample period (its HELLO's).
-  const auto hello = r.device.hello();
-  if (!hello) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is offline: " + r.device.state_reason());
-  if (experiment.plant.preset != r.config.preset)
-    throw config::ConfigError({{"plant.preset", experiment.plant.preset, "rig " + rig_id + " is a " + r.config.preset + " rig"}});
-  if (std::abs(experiment.sample_time_s - hello->sample_period_s()) > 0.5e-6)
-    throw config::ConfigError({{"sample_time_s", std::to_string(experiment.sample_time_s),
-                                "rig " + rig_id + " samples every " + std::to_string(hello->sample_period_s()) +
-                                    " s; the experiment must use that sample time"}});
-  if (r.config.gating) {
-    lock.unlock();   // the store's reads take a while; the slot cannot move to someone else meanwhile but by leave/end
-    const bool ok = passed_gating(user, experiment.document, experiment.plant.preset);
-    lock.lock();
-    if (!ok)
-      throw DomainError(ErrorKind::forbidden, "rig " + rig_id + " needs a completed run of this same experiment on the simulated twin "
-                                  "without contact events first: run it on the twin, then on the rig");
-    if (r.session || !r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " became busy or offline; try again");
+  {
+    // The loop runs on the rig's station (StationSource): this server's own, or a rig station's.
+    if (r.remote.value("state", "") == "busy")
+      throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is busy at its station (a run there is ending)");
+    const json period = r.reported("sample_time_s");
+    const json lo = r.reported("command_min"), hi = r.reported("command_max");
+    if (!period.is_number() || !lo.is_number() || !hi.is_number())
+      throw DomainError(ErrorKind::conflict, "rig " + rig_id + " has not reported its sample time and range yet");
+    if (experiment.plant.preset != r.config.preset)
+      throw config::ConfigError({{"plant.preset", experiment.plant.preset, "rig " + rig_id + " is a " + r.config.preset + " rig"}});
+    if (std::abs(experiment.sample_time_s - period.get<double>()) > 0.5e-6)
+      throw config::ConfigError({{"sample_time_s", std::to_string(experiment.sample_time_s),
+                                  "rig " + rig_id + " samples every " + std::to_string(period.get<double>()) +
+                                      " s; the experiment must use that sample time"}});
+    if (r.config.gating) {
+      lock.unlock();
+      const bool ok = passed_gating(user, experiment.document, experiment.plant.preset);
+      lock.lock();
+      if (!ok)
+        throw DomainError(ErrorKind::forbidden, "rig " + rig_id + " needs a completed run of this same experiment on the simulated twin "
+                                    "without contact events first: run it on the twin, then on the rig");
+      if (r.session || !r.online()) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " became busy or offline; try again");
+    }
+    auto source = std::make_unique<StationSource>(hub_, r.station_id, r.config.id, r.local_id, experiment.sample_time_s,
+                                                  std::pair{lo.get<double>(), hi.get<double>()});
+    std::shared_ptr<LabSession> s = sessions_.create(user, std::move(experiment), std::move(source), false);
+    r.session = s;
+    r.queue.set_active(true, clock_type::now());
+    lock.unlock();
+    if (start) s->start();
+    return s;
   }
-  rig::RigPlantOptions o;
-  o.missing_sample_timeout = std::chrono::duration_cast<clock_type::duration>(
-      std::chrono::duration<double>(options_.rig_sample_timeout_periods * hello->sample_period_s()));
-  std::unique_ptr<control::Plant> plant;
-  try {
-    plant = r.device.activate(experiment.sample_time_s, o);
-  } catch (const control::ParameterError& e) {
-    throw config::ConfigError({{"plant", experiment.plant.preset, e.what()}});
-  }
-  auto source = std::make_unique<RigSource>(rig_id, std::move(plant), r.device.active_driver(),
-                                            std::pair{hello->command_min, hello->command_max});
-  std::shared_ptr<LabSession> s;
-  try {
-    s = sessions_.create(user, std::move(experiment), std::move(source), false);
-  } catch (...) {
-    r.device.forget_run();   // not admitted: the unstarted plant is gone with it
-    throw;
-  }
-  r.session = s;
-  r.queue.set_active(true, clock_type::now());
-  lock.unlock();
-  r.wake.notify_all();
-  if (start) s->start();
-  return s;
+
 }
 
-void RigManager::rig_loop(Rig& r) {
-  name_this_thread("mlab-rig-" + r.config.id);
-  // A rig answers each sample within its period: the rig's thread (and the link's reader
-  // thread, which inherits the policy) asks for real-time scheduling, so that a busy machine
-  // (a class of simulated sessions, a build) does not delay the commands. Without the
-  // privilege (CAP_SYS_NICE) it runs as a normal thread, and says so once.
-  if (options_.rig_realtime_priority > 0) {
-    sched_param sp{};
-    sp.sched_priority = options_.rig_realtime_priority;
-    if (const int e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp); e != 0)
-      std::fprintf(stderr, "maglev-lab: rig %s: no real-time priority (%s); its thread runs with normal scheduling\n",
-                   r.config.id.c_str(), std::strerror(e));
+// ---------------------------------------------------------------- the rig stations' rigs
+
+RigManager::Rig& RigManager::station_rig(std::int64_t station_id, const std::string& station, const std::string& rig,
+                                         const std::string& preset) {
+  const std::string id = station.empty() ? rig : rig + kStationRigSeparator + station;
+  for (auto& r : rigs_)
+    if (r->config.id == id) return *r;
+  rig::RigConfig c;
+  c.id = id;
+  c.preset = preset;
+  c.description = "rig " + rig + " of rig station " + station;
+  auto r = std::make_unique<Rig>(std::move(c), options_.rig_idle_s);
+  r->station_id = station_id;
+  r->station = station;
+  r->local_id = rig;
+  rigs_.push_back(std::move(r));
+  return *rigs_.back();
+}
+
+void RigManager::station_connected(std::int64_t station_id, const std::string& name, const StationHello& hello,
+                                   std::uint64_t serial, StationHub::Send send) {
+  {
+    std::lock_guard lock(stations_mutex_);
+    station_links_[station_id] = {serial, name};
   }
+  hub_.connected(station_id, name, serial, std::move(send));
+  std::vector<Rig*> of_station;
+  {
+    std::lock_guard lock(rigs_mutex_);
+    for (const auto& rig : hello.rigs) station_rig(station_id, name, rig["id"], rig["preset"]);
+    for (auto& r : rigs_)
+      if (r->station_id == station_id) of_station.push_back(r.get());
+  }
+  for (Rig* r : of_station) {
+    std::lock_guard lock(r->mutex);
+    r->station_up = true;
+    r->remote = {{"state", "offline"}, {"reason", "waiting for its rig station's report"}};
+  }
+}
+
+std::string RigManager::station_message(std::int64_t station_id, std::uint64_t serial, const std::string& text) {
+  StationMessage m;
+  try {
+    m = parse_station_message(text);
+  } catch (const std::invalid_argument& e) {
+    return std::string("a message is refused: ") + e.what();
+  }
+  std::string name;
+  {
+    std::lock_guard lock(stations_mutex_);
+    auto it = station_links_.find(station_id);
+    if (it == station_links_.end() || it->second.first != serial) return "";   // a replaced link's
+    name = it->second.second;
+  }
+  if (m.type != StationMessage::Type::rigs) return hub_.message(station_id, serial, m);
+  // The state of its rigs: those it names, and offline those it no longer has.
+  std::vector<std::pair<Rig*, json>> updates;
+  {
+    std::lock_guard lock(rigs_mutex_);
+    std::set<std::string> named;
+    for (const auto& rig : m.rigs) {
+      Rig& r = station_rig(station_id, name, rig["id"], rig["preset"]);
+      named.insert(r.config.id);
+      updates.emplace_back(&r, rig);
+    }
+    for (auto& r : rigs_)
+      if (r->station_id == station_id && !named.count(r->config.id))
+        updates.emplace_back(r.get(), json{{"state", "offline"}, {"reason", "not in its rig station's rig file now"}});
+  }
+  for (auto& [r, state] : updates) {
+    std::lock_guard lock(r->mutex);
+    r->station_up = true;
+    r->remote = state;
+    r->config.gating = state.value("gating", false);   // its station's rig file says
+  }
+  return "";
+}
+
+void RigManager::station_gone(std::int64_t station_id, std::uint64_t serial, const std::string& reason) {
+  {
+    std::lock_guard lock(stations_mutex_);
+    auto it = station_links_.find(station_id);
+    if (it == station_links_.end() || it->second.first != serial) return;
+    station_links_.erase(it);
+  }
+  hub_.gone(station_id, serial, reason);
+  for (Rig* r : all_rigs()) {
+    if (r->station_id != station_id) continue;
+    std::lock_guard lock(r->mutex);
+    r->station_up = false;
+    r->station_reason = "its rig station " + r->station + " is offline: " + config::excerpt(reason, 200);
+  }
+}
+
+void RigManager::housekeeping() {
+  name_this_thread("mlab-stations");
   while (!stopping_) {
-    std::shared_ptr<LabSession> session;
-    {
-      std::lock_guard lock(r.mutex);
-      session = r.session;
-      if (auto rel = r.queue.expire(clock_type::now())) release(r, *rel);
+    for (Rig* r : all_rigs()) {
+      std::lock_guard lock(r->mutex);
+      settle(*r);
     }
-    if (!r.device.configured()) {
-      const std::string before = r.device.state_reason();
-      if (const std::string why = r.device.configure(std::chrono::seconds(1)); why.empty()) {
-        std::fprintf(stderr, "maglev-lab: rig %s online on %s (firmware %s)\n", r.config.id.c_str(),
-                     r.config.device.c_str(), firmware_text(*r.device.hello()).c_str());
-      } else {
-        if (before != why) std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), why.c_str());
-        sleep_for(std::chrono::milliseconds(1000));
-      }
-      continue;
-    }
-    if (session) {
-      run_session(r, session);
-      continue;
-    }
-    // Idle: the rig's heartbeats say it is there.
-    if (const std::string lost = r.device.watch(std::chrono::milliseconds(50)); !lost.empty())
-      std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), lost.c_str());
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-}
-
-void RigManager::run_session(Rig& r, const std::shared_ptr<LabSession>& s) {
-  // Wait for the session to start (or to end unstarted), watching the link meanwhile.
-  for (;;) {
-    const auto st = s->state();
-    if (st == SessionState::running) break;
-    if (st != SessionState::created || stopping_ || !s->idle_check()) break;
-    if (!r.device.wait_connected(std::chrono::milliseconds(20))) {
-      s->fault("rig " + r.config.id + " disconnected before the run started: " +
-                                       r.device.link_lost_reason());
-      break;
-    }
-  }
-  if (s->state() == SessionState::running && !stopping_) {
-    if (s->start_sampling()) {
-      long n = 0;
-      while (s->step_sampling()) {
-        if (++n % 64 == 0) {   // a slot that ran out ends the session (about every 64 samples)
-          std::lock_guard lock(r.mutex);
-          if (auto rel = r.queue.expire(clock_type::now())) release(r, *rel);
-        }
-      }
-    }
-  }
-  // Whatever ended it: the rig goes safe.
-  std::lock_guard lock(r.mutex);
-  const std::string lost = r.device.deactivate();
-  r.session.reset();
-  r.queue.set_active(false, clock_type::now());
-  // The browser gone (no viewer for rig_viewer_timeout_s): its holder has left, the slot goes on.
-  if (s->end_reason().rfind("no viewer", 0) == 0) r.queue.leave(s->owner_id(), clock_type::now());
-  if (!lost.empty()) std::fprintf(stderr, "maglev-lab: rig %s offline: %s\n", r.config.id.c_str(), lost.c_str());
 }
 
 }  // namespace maglev::server

@@ -45,12 +45,15 @@ namespace {
 // ---------------------------------------------------------------- rig station link
 // One station's link (docs/rig-station.md): the hello within kHelloWithin (its protocol must be
 // this server's), then a ping every kPingEvery whose pong gives the link's round-trip time.
-// Messages after the hello are read and ignored for now (the loop on the station is still to
-// come). The registry shows the station online until the link ends, however it ends.
+// Messages after the hello go to the RigManager (its rigs' state) and its StationHub (its runs'
+// uploads); what the server sends the station is queued here, in order, bounded. The registry
+// shows the station online until the link ends, however it ends.
 class StationSocket : public std::enable_shared_from_this<StationSocket> {
  public:
   static constexpr auto kHelloWithin = std::chrono::seconds(10);
   static constexpr auto kPingEvery = std::chrono::seconds(5);
+  // Messages queued for the station (acks, starts, changes, stops); past it the link is ended.
+  static constexpr std::size_t kMaxQueued = 8192;
 
   StationSocket(tcp::socket&& socket, App& app, std::int64_t station_id, std::shared_ptr<void> ticket)
       : ws_(std::move(socket)), timer_(ws_.get_executor()), app_(app), id_(station_id), ticket_(std::move(ticket)) {}
@@ -61,7 +64,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
     auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::server);
     timeouts.idle_timeout = std::chrono::seconds(20);   // a station that answers no ping for 20 s is gone
     ws_.set_option(timeouts);
-    ws_.read_message_max(64 * 1024);
+    ws_.read_message_max(kMaxStationMessageBytes);
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, "maglev-lab"); }));
     ws_.control_callback([this](websocket::frame_type kind, beast::string_view payload) {
@@ -100,10 +103,16 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
                     software_version() + "): update one of them");
     app_.station_seen(id_, station_hello_text(hello));
     std::weak_ptr<StationSocket> weak = shared_from_this();
+    const StationHello kept = hello;
     serial_ = app_.station_links().connected(id_, std::move(hello), unix_ms(), [weak](const std::string& why) {
       if (auto self = weak.lock()) net::post(self->ws_.get_executor(), [self, why] { self->refuse(why); });
     });
-    send_text(station_welcome_text(software_version()), [](StationSocket&) {});
+    queue(station_welcome_text(software_version()));
+    if (auto* rigs = app_.rigs())
+      rigs->station_connected(id_, app_.station_name(id_), kept, serial_, [weak](std::string message) {
+        if (auto self = weak.lock())
+          net::post(self->ws_.get_executor(), [self, t = std::move(message)]() mutable { self->queue(std::move(t)); });
+      });
     do_read();
     ping();
   }
@@ -127,17 +136,42 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   }
 
   void on_read(beast::error_code ec, std::size_t) {
+    if (ec) {
+      buffer_.consume(buffer_.size());
+      return gone(ec == websocket::error::closed ? "the station closed the link" : "the link was lost: " + ec.message());
+    }
+    const std::string text = beast::buffers_to_string(buffer_.data());
     buffer_.consume(buffer_.size());
-    if (ec) return gone(ec == websocket::error::closed ? "the station closed the link" : "the link was lost: " + ec.message());
+    if (closed_) return;
+    if (!ws_.got_text()) return refuse("the station sent a binary message: its messages are JSON text");
+    if (auto* rigs = app_.rigs()) {
+      std::string why;
+      try {
+        why = rigs->station_message(id_, serial_, text);
+      } catch (const std::exception& e) {
+        why = std::string("internal error: ") + config::excerpt(e.what(), 200);
+      }
+      if (!why.empty()) return refuse(why);
+    }
     do_read();
   }
 
-  template <class Then>
-  void send_text(const std::string& text, Then then) {
-    auto data = std::make_shared<std::string>(text);
+  // What the server sends the station, in order, one write at a time.
+  void queue(std::string text) {
+    if (closed_) return;
+    if (out_.size() >= kMaxQueued) return refuse("the station does not read what the server sends");
+    out_.push_back(std::move(text));
+    if (out_.size() == 1) write_next();
+  }
+  void write_next() {
     ws_.text(true);
-    ws_.async_write(net::buffer(*data), [self = shared_from_this(), data, then](beast::error_code ec, std::size_t) {
-      if (!ec) then(*self);
+    ws_.async_write(net::buffer(out_.front()), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return;
+      self->out_.pop_front();
+      if (!self->out_.empty()) return self->write_next();
+      if (self->closing_)
+        self->ws_.async_close(websocket::close_reason(websocket::close_code::policy_error, "refused"),
+                              [keep = self](beast::error_code) {});
     });
   }
 
@@ -146,17 +180,23 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
     if (closed_) return;
     closed_ = true;
     timer_.cancel();
-    if (serial_) app_.station_links().disconnected(id_, serial_, why, unix_ms());
-    send_text(station_refusal_text(why), [](StationSocket& self) {
-      self.ws_.async_close(websocket::close_reason(websocket::close_code::policy_error, "refused"),
-                           [keep = self.shared_from_this()](beast::error_code) {});
-    });
+    if (serial_) {
+      app_.station_links().disconnected(id_, serial_, why, unix_ms());
+      if (auto* rigs = app_.rigs()) rigs->station_gone(id_, serial_, why);
+    }
+    // The reason goes after what is queued, then the close (write_next).
+    closing_ = true;
+    out_.push_back(station_refusal_text(why));
+    if (out_.size() == 1) write_next();
   }
 
   void gone(const std::string& why) {
     closed_ = true;
     timer_.cancel();
-    if (serial_) app_.station_links().disconnected(id_, serial_, why, unix_ms());
+    if (serial_) {
+      app_.station_links().disconnected(id_, serial_, why, unix_ms());
+      if (auto* rigs = app_.rigs()) rigs->station_gone(id_, serial_, why);
+    }
   }
 
   websocket::stream<beast::tcp_stream> ws_;
@@ -167,6 +207,8 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   beast::flat_buffer buffer_;
   std::uint64_t serial_ = 0;   // its registry link, once the hello was taken
   bool closed_ = false;
+  std::deque<std::string> out_;   // queued for the station; the front one is being written
+  bool closing_ = false;          // refused: the link closes once out_ is written
 };
 
 // ---------------------------------------------------------------- WebSocket session
@@ -646,14 +688,17 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
   if (int n = m.store->abort_running_runs("the server stopped while the run was live", now); n > 0)
     log("marked " + std::to_string(n) + " run(s) left running by an earlier stop as aborted");
   m.sessions = std::make_unique<SessionManager>(*m.store, options, m.metrics);
-  if (!options.rigs.empty()) {
+  {
+    // The rigs of this machine (--rigs) and of the rig stations (docs/rig-station.md).
     std::vector<rig::RigConfig> rigs;
-    try {
-      rigs = rig::load_rig_config(options.rigs);
-    } catch (const rig::RigConfigError& e) {
-      throw std::runtime_error("rig file " + options.rigs + ": " + e.what());
+    if (!options.rigs.empty()) {
+      try {
+        rigs = rig::load_rig_config(options.rigs);
+      } catch (const rig::RigConfigError& e) {
+        throw std::runtime_error("rig file " + options.rigs + ": " + e.what());
+      }
+      log("physical rigs: " + std::to_string(rigs.size()) + " declared in " + options.rigs);
     }
-    log("physical rigs: " + std::to_string(rigs.size()) + " declared in " + options.rigs);
     m.rigs = std::make_unique<RigManager>(std::move(rigs), *m.sessions, *m.store, options);
   }
   m.app = std::make_unique<App>(*m.store, *m.sessions, options, m.metrics);

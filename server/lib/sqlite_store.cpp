@@ -520,7 +520,8 @@ class SqliteStore final : public Store {
       return writer_->lock()->run(
           "UPDATE runs SET outcome = 'aborted', reason = ?, ended_at_ms = ?, samples_done = "
           "(SELECT coalesce(sum(c.sample_count), 0) FROM trace_chunks c WHERE c.run_id = runs.id) "
-          "WHERE outcome = 'running'",
+          // a rig station's run (its rig is rig@station) is ended by the station's upload
+          "WHERE outcome = 'running' AND instr(rig, '@') = 0",
           reason, now_ms);
     });
   }

@@ -103,7 +103,10 @@ void StoreWriter::loop() {
     std::vector<Job> retry;
     bool any_failed = false;
     for (size_t i = 0; i < batch.size(); ++i) {
-      if (errors[i].empty()) continue;
+      if (errors[i].empty()) {
+        if (batch[i].on_stored) batch[i].on_stored();
+        continue;
+      }
       any_failed = true;
       ++batch[i].attempts;
       if (batch[i].attempts < kWriteAttempts) {

@@ -3,13 +3,15 @@
 // certificates and host name verification), signs in with its station token, says hello (its
 // protocol and software version, the rigs of its rig file), and answers the server's pings. A
 // refusal (a token the lab does not know, another protocol) ends the process with the server's
-// reason; a lost link is tried again with backoff (1 s doubling to 30 s). The loop on the station
-// is not built yet: the rigs are only announced.
+// reason; a lost link is tried again with backoff (1 s doubling to 30 s). The rigs and their
+// sessions are the StationRunner's (station_runner.h): it runs each session's loop here, spools
+// what it produces, and sends it up whenever a link is up.
 #include "commands.h"
 
 #include "maglev/control/version.h"
 #include "maglev/rig/rig_config.h"
 #include "maglev/server/station_link.h"
+#include "maglev/server/station_runner.h"
 
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
@@ -23,6 +25,10 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
 #include <chrono>
 #include <fstream>
 #include <iostream>
@@ -40,10 +46,17 @@ namespace websocket = beast::websocket;
 using tcp = net::ip::tcp;
 
 constexpr const char* kUsage =
-    "usage: maglev-lab rig-station --server URL [--token-file PATH] [--rigs FILE] [--once]\n"
+    "usage: maglev-lab rig-station --server URL [--token-file PATH] [--rigs FILE] [--spool PATH]\n"
+    "                              [--grace-s S] [--rig-realtime-priority N] [--once]\n"
     "  URL: ws://host:port or wss://host (the lab server, or its TLS proxy)\n"
     "  the token: from --token-file, else MAGLEV_STATION_TOKEN (maglev-lab stations add NAME made it)\n"
-    "  --rigs: the rig file of this station's rigs (docs/rig.md); --once: no reconnect\n";
+    "  --rigs: the rig file of this station's rigs (docs/rig.md)\n"
+    "  --spool: the SQLite file that keeps every run's samples and events until the server has\n"
+    "           stored them (default maglev-station-spool.sqlite)\n"
+    "  --grace-s: a run whose link to the server is down this long ends and its rig goes safe (2)\n"
+    "  --sample-timeout-periods: no sample from the rig for this many periods ends a run (3)\n"
+    "  --chunk-interval-s: how often a run's samples go up (0.05)\n"
+    "  --once: no reconnect\n";
 
 struct Server {
   bool tls = false;
@@ -71,12 +84,20 @@ struct Ended {
   std::string why;
 };
 
+// The way to a link's writes from the runner's threads: posts to the link's io_context while it
+// runs, drops the message afterwards (the spool keeps it for the next link).
+struct Outlet {
+  std::mutex mutex;
+  std::function<void(std::string)> post;   // empty once the link has ended
+};
+
 // One link over the stream `ws` (plain or TLS), run on `io` until it ends.
 template <class Ws>
 class Link {
  public:
-  Link(net::io_context& io, Ws& ws, const Server& s, std::string token, std::string hello)
-      : io_(io), ws_(ws), server_(s), token_(std::move(token)), hello_(std::move(hello)), resolver_(io) {}
+  Link(net::io_context& io, Ws& ws, const Server& s, std::string token, std::string hello, server::StationRunner& runner)
+      : io_(io), ws_(ws), server_(s), token_(std::move(token)), hello_(std::move(hello)), resolver_(io), runner_(runner),
+        outlet_(std::make_shared<Outlet>()) {}
 
   template <class AfterConnect>
   Ended run(AfterConnect after_connect) {
@@ -92,6 +113,11 @@ class Link {
       });
     });
     io_.run();
+    {
+      std::lock_guard lock(outlet_->mutex);
+      outlet_->post = nullptr;
+    }
+    runner_.link_down();
     return ended_;
   }
 
@@ -117,6 +143,7 @@ class Link {
         return end("the server refused the link (" + std::to_string(status) + "): " + (body.empty() ? ec.message() : body));
       }
       ws_.text(true);
+      ws_.read_message_max(server::kMaxStationMessageBytes);
       ws_.async_write(net::buffer(hello_), [&](beast::error_code e, std::size_t) {
         if (e) return end("sending the hello: " + e.message());
         ws_.async_read(buffer_, [&](beast::error_code e2, std::size_t) { on_answer(e2); });
@@ -141,7 +168,33 @@ class Link {
     ended_.was_up = true;
     std::cout << "connected to " << server_.host << ":" << server_.port << " (maglev-lab " << text("software") << ")"
               << std::endl;
+    {
+      std::lock_guard lock(outlet_->mutex);
+      outlet_->post = [this](std::string t) {
+        net::post(io_, [this, t = std::move(t)]() mutable { queue(std::move(t)); });
+      };
+    }
+    runner_.link_up([outlet = outlet_](std::string t) {
+      std::lock_guard lock(outlet->mutex);
+      if (outlet->post) outlet->post(std::move(t));
+    });
     read();
+  }
+
+  // What goes to the server, in order, one write at a time (bounded: the spool keeps the rest).
+  void queue(std::string text) {
+    if (!ended_.why.empty()) return;
+    if (out_.size() >= 4096) return end("the server does not read what the station sends");
+    out_.push_back(std::move(text));
+    if (out_.size() == 1) write_next();
+  }
+  void write_next() {
+    ws_.text(true);
+    ws_.async_write(net::buffer(out_.front()), [this](beast::error_code ec, std::size_t) {
+      if (ec) return end("sending to the server: " + ec.message());
+      out_.pop_front();
+      if (!out_.empty()) write_next();
+    });
   }
 
   void read() {
@@ -158,8 +211,10 @@ class Link {
       if (j.is_object() && j.contains("type") && j["type"] == "refused" && j.contains("error") && j["error"].is_string()) {
         refusal_ = j["error"].get<std::string>();
         if (refusal_.find("revoked") != std::string::npos) ended_.refused = true;
+      } else if (const std::string why = runner_.on_message(j.is_discarded() ? std::string() : j.dump()); !why.empty()) {
+        return end("the server sent " + why);
       }
-      read();   // nothing else to do yet with what the server sends (the loop on the station is to come)
+      read();
     });
   }
 
@@ -179,13 +234,16 @@ class Link {
   websocket::response_type response_;
   Ended ended_;
   std::string refusal_;   // what the server said when it ended the link
+  server::StationRunner& runner_;
+  std::shared_ptr<Outlet> outlet_;
+  std::deque<std::string> out_;
 };
 
-Ended run_once(const Server& s, const std::string& token, const std::string& hello) {
+Ended run_once(const Server& s, const std::string& token, const std::string& hello, server::StationRunner& runner) {
   net::io_context io;
   if (!s.tls) {
     websocket::stream<beast::tcp_stream> ws(io);
-    Link link(io, ws, s, token, hello);
+    Link link(io, ws, s, token, hello, runner);
     return link.run([](auto then) { then(beast::error_code{}); });
   }
   net::ssl::context ctx(net::ssl::context::tls_client);
@@ -196,7 +254,7 @@ Ended run_once(const Server& s, const std::string& token, const std::string& hel
                const_cast<char*>(s.host.c_str())) != 1)
     return {false, false, "cannot set the TLS server name"};
   ws.next_layer().set_verify_callback(net::ssl::host_name_verification(s.host));
-  Link link(io, ws, s, token, hello);
+  Link link(io, ws, s, token, hello, runner);
   return link.run([&ws](auto then) {
     beast::get_lowest_layer(ws).expires_after(std::chrono::seconds(10));
     ws.next_layer().async_handshake(net::ssl::stream_base::client, then);
@@ -207,6 +265,7 @@ Ended run_once(const Server& s, const std::string& token, const std::string& hel
 
 int rig_station(int argc, char** argv) {
   std::string url, token_file, rigs_file;
+  server::StationRunnerOptions ro;
   bool once = false;
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
@@ -224,6 +283,21 @@ int rig_station(int argc, char** argv) {
         value(token_file);
       } else if (a == "--rigs") {
         value(rigs_file);
+      } else if (a == "--spool") {
+        std::string v;
+        value(v);
+        ro.spool = v;
+      } else if (a == "--grace-s" || a == "--rig-realtime-priority" || a == "--chunk-interval-s" ||
+                 a == "--sample-timeout-periods") {
+        std::string v;
+        value(v);
+        char* end = nullptr;
+        const double x = std::strtod(v.c_str(), &end);
+        if (end == v.c_str() || *end != '\0' || !(x >= 0) || x > 3600) throw std::invalid_argument(a + ": " + v + " is not a number in 0..3600");
+        if (a == "--grace-s") ro.grace_s = x;
+        else if (a == "--chunk-interval-s") ro.chunk_interval_s = std::max(0.005, x);
+        else if (a == "--sample-timeout-periods") ro.sample_timeout_periods = std::max(1.0, x);
+        else ro.realtime_priority = static_cast<int>(x);
       } else if (a == "--once") {
         once = true;
       } else {
@@ -255,22 +329,31 @@ int rig_station(int argc, char** argv) {
     std::cerr << "maglev-lab rig-station: give the station's token (--token-file or MAGLEV_STATION_TOKEN)\n";
     return 2;
   }
-  server::StationHello hello;
-  hello.protocol = server::kStationProtocol;
-  hello.software = software_version();
+  std::vector<rig::RigConfig> rigs;
   if (!rigs_file.empty()) {
     try {
-      for (const auto& r : rig::load_rig_config(rigs_file)) hello.rigs.push_back({{"id", r.id}, {"preset", r.preset}});
+      rigs = rig::load_rig_config(rigs_file);
     } catch (const std::exception& e) {
       std::cerr << "maglev-lab rig-station: " << e.what() << "\n";
       return 2;
     }
   }
+  std::unique_ptr<server::StationRunner> runner;
+  try {
+    runner = std::make_unique<server::StationRunner>(std::move(rigs), ro);
+  } catch (const std::exception& e) {
+    std::cerr << "maglev-lab rig-station: " << e.what() << "\n";
+    return 2;
+  }
+  server::StationHello hello;
+  hello.protocol = server::kStationProtocol;
+  hello.software = software_version();
+  hello.rigs = runner->rig_list();
   const std::string hello_text = server::station_hello_text(hello);
   auto backoff = std::chrono::seconds(1);
   for (;;) {
     const auto started = std::chrono::steady_clock::now();
-    const Ended e = run_once(*server, token, hello_text);
+    const Ended e = run_once(*server, token, hello_text, *runner);
     std::cerr << "maglev-lab rig-station: " << e.why << std::endl;
     if (e.refused) return 2;
     if (once) return 1;

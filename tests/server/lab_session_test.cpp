@@ -1,8 +1,9 @@
 // A lab session (lab_session.h) on its own, driven by hand instead of by the scheduler or a
-// rig's thread:
-//   - on a source-paced source whose samples the test releases one by one (a stand-in for a
-//     rig): a stop or a change asked while the source's thread waits lands at the next sample
-//     boundary, the session cannot pause, and the source's metrics reach the run;
+// rig station:
+//   - on a remote source (a rig station's rig, the test playing the station): the start, stops
+//     and changes go down to the station, its rows are recorded in order (a repeated row once, a
+//     gap never), a change is checked here and takes effect at the sample the station reports,
+//     the session cannot pause, and the station's upload, not the session, stores the run;
 //   - on the twin, ticked by hand: nothing happens before start, a tick takes every sample that
 //     is due on the wall clock and no more, and an untouched created session stops when idle.
 #include "lab_client.h"
@@ -10,10 +11,12 @@
 #include "maglev/server/lab_session.h"
 #include "maglev/server/session_manager.h"
 #include "maglev/sim/simulated_rig.h"
+#include "station_source.h"
 
 #include <gtest/gtest.h>
 
 #include <condition_variable>
+#include <cstring>
 #include <fstream>
 #include <thread>
 
@@ -35,67 +38,55 @@ config::Experiment experiment(double duration_s) {
   return config::parse_experiment(document(duration_s), sim::parse_options());
 }
 
-// Samples the test lets through one at a time.
-struct Gate {
+// What a session sent its station, the test playing the station.
+struct Downlink {
   std::mutex mutex;
-  std::condition_variable cv;
-  long allowed = 0, taken = 0;
-  bool closed = false;
-  void release(long n) {
+  std::vector<json> sent;
+  bool reachable = true;
+  void push(json j) {
     std::lock_guard lock(mutex);
-    allowed += n;
-    cv.notify_all();
+    sent.push_back(std::move(j));
   }
-  void close() {
+  std::vector<json> all() {
     std::lock_guard lock(mutex);
-    closed = true;
-    cv.notify_all();
-  }
-  void pass() {
-    std::unique_lock lock(mutex);
-    cv.wait(lock, [&] { return closed || taken < allowed; });
-    if (closed && taken >= allowed) throw std::runtime_error("the gated rig went away");
-    ++taken;
+    return sent;
   }
 };
 
-// The twin, each of its samples waiting at the gate: a rig whose samples the test decides.
-class GatedPlant final : public control::Plant {
+class RemoteSource final : public SampleSource {
  public:
-  GatedPlant(std::unique_ptr<control::Plant> inner, Gate& gate) : inner_(std::move(inner)), gate_(gate) {}
-  std::span<const std::string> state_names() const override { return inner_->state_names(); }
-  int gap_index() const override { return inner_->gap_index(); }
-  double sample_time_s() const override { return inner_->sample_time_s(); }
-  control::Measurement start() override {
-    gate_.pass();
-    return inner_->start();
-  }
-  control::Measurement apply(double u) override {
-    gate_.pass();
-    return inner_->apply(u);
-  }
-  std::span<const double> true_state() const override { return inner_->true_state(); }
-  control::PlantEvents events() const override { return inner_->events(); }
-
- private:
-  std::unique_ptr<control::Plant> inner_;
-  Gate& gate_;
-};
-
-class GatedSource final : public SampleSource {
- public:
-  GatedSource(const config::Experiment& ex, Gate& gate)
-      : plant_(std::make_unique<GatedPlant>(sim::make_simulated_rig(ex), gate)) {}
-  Pacing pacing() const override { return Pacing::own_samples; }
-  std::string rig_id() const override { return "gated-1"; }
+  RemoteSource(double sample_time_s, Downlink& down) : plant_(std::make_unique<StationPlant>(sample_time_s)), down_(down) {}
+  Pacing pacing() const override { return Pacing::remote; }
+  std::string rig_id() const override { return "r1@st"; }
   std::unique_ptr<control::Plant> take_plant() override { return std::move(plant_); }
-  std::optional<std::pair<double, double>> command_range() const override { return std::pair{0.0, 5.0}; }
-  json extra_metrics() const override { return {{"gated_samples", 42}}; }
-  std::string pause_refusal() const override { return "the gated rig cannot pause"; }
+  std::optional<std::pair<double, double>> command_range() const override { return std::pair{0.0, 0.8}; }
+  std::string pause_refusal() const override { return "the station's rig cannot pause"; }
+  bool remote_start(std::int64_t run, const std::string&, const json& document, std::weak_ptr<LabSession>) override {
+    down_.push({{"type", "start"}, {"run", run}, {"preset", document["plant"]["preset"]}});
+    return down_.reachable;
+  }
+  void remote_stop(std::int64_t run, const std::string& reason) override {
+    down_.push({{"type", "stop"}, {"run", run}, {"reason", reason}});
+  }
+  void remote_change(std::int64_t run, std::int64_t seq, const json& change) override {
+    down_.push({{"type", "change"}, {"run", run}, {"change_seq", seq}, {"change", change}});
+  }
 
  private:
   std::unique_ptr<control::Plant> plant_;
+  Downlink& down_;
 };
+
+// Rows [first, first + n) as a station sends them: every column k + the row's sample.
+std::vector<unsigned char> rows(std::size_t columns, long first, long n) {
+  std::vector<unsigned char> out(columns * static_cast<std::size_t>(n) * 8);
+  for (long r = 0; r < n; ++r)
+    for (std::size_t c = 0; c < columns; ++c) {
+      const double v = static_cast<double>(c) + static_cast<double>(first + r);
+      std::memcpy(out.data() + (static_cast<std::size_t>(r) * columns + c) * 8, &v, 8);
+    }
+  return out;
+}
 
 template <class P>
 bool eventually(P pred) {
@@ -117,118 +108,117 @@ struct TestLab {
   User ana;
 };
 
-// The source's thread, as RigManager::run_session runs it. A failed test does not leave it
-// waiting at the gate: the gate closes (a rig gone) and the thread is joined.
-struct SampleThread {
-  SampleThread(const std::shared_ptr<LabSession>& s, Gate& g) : gate(g), thread([s] {
-    if (s->start_sampling())
-      while (s->step_sampling()) {
-      }
-  }) {}
-  ~SampleThread() {
-    gate.close();
-    join();
-  }
-  void join() {
-    if (thread.joinable()) thread.join();
-  }
-  Gate& gate;
-  std::thread thread;
-};
-
 }  // namespace
 
-TEST(LabSession, OnASourcePacedSessionAStopAskedBetweenSamplesLandsAtTheNextOne) {
+TEST(LabSession, OnARemoteSessionTheStationsRowsAreRecordedInOrderAndItsEndEndsIt) {
   TestLab lab;
   SessionManager sessions(*lab.store, lab.options, lab.metrics);
-  Gate gate;
+  Downlink down;
   auto ex = experiment(1.0);
-  auto source = std::make_unique<GatedSource>(ex, gate);
+  auto source = std::make_unique<RemoteSource>(ex.sample_time_s, down);
   auto s = sessions.create(lab.ana, std::move(ex), std::move(source), true);
-  EXPECT_TRUE(s->paced_by_source());
-  EXPECT_EQ(s->status()["rig"], "gated-1");
-  SampleThread runner(s, gate);
-  // The rig's measurement 0 and ten more: ten samples done, the thread waits for the eleventh
-  // measurement (it has sent sample 10's command).
-  gate.release(11);
-  ASSERT_TRUE(eventually([&] { return s->status()["samples_done"] == 10; }));
-  std::this_thread::sleep_for(20ms);
+  EXPECT_EQ(s->status()["rig"], "r1@st");
+  auto sent = down.all();
+  ASSERT_EQ(sent.size(), 1u);
+  EXPECT_EQ(sent[0]["type"], "start");
+  EXPECT_EQ(sent[0]["run"], s->run_id());
+  const std::size_t cols = s->status()["columns"].size();
+  auto r = rows(cols, 0, 10);
+  s->remote_rows(0, 10, static_cast<std::int64_t>(cols), r.data());
   EXPECT_EQ(s->status()["samples_done"], 10);
+  r = rows(cols, 5, 10);   // 5..9 again (a repeated upload), then 10..14
+  s->remote_rows(5, 10, static_cast<std::int64_t>(cols), r.data());
+  EXPECT_EQ(s->status()["samples_done"], 15);
+  r = rows(cols, 20, 5);   // a gap: not recorded
+  s->remote_rows(20, 5, static_cast<std::int64_t>(cols), r.data());
+  EXPECT_EQ(s->status()["samples_done"], 15);
+  r = rows(cols + 1, 15, 5);   // another width: not recorded
+  s->remote_rows(15, 5, static_cast<std::int64_t>(cols + 1), r.data());
+  EXPECT_EQ(s->status()["samples_done"], 15);
 
   const json stopping = s->stop("enough");
   EXPECT_EQ(stopping["stopping"], true);
-  EXPECT_EQ(stopping["stop_at_sample"], 11);
-  EXPECT_EQ(s->state(), SessionState::running);   // not yet: the rig's next sample ends it
-  gate.release(1);
-  runner.join();
+  EXPECT_EQ(stopping["pending"], true);
+  EXPECT_FALSE(stopping.contains("stop_at_sample")) << "the station chooses the sample";
+  EXPECT_EQ(s->state(), SessionState::running);   // until the station reports its end
+  sent = down.all();
+  ASSERT_EQ(sent.size(), 2u);
+  EXPECT_EQ(sent[1]["type"], "stop");
+  EXPECT_EQ(sent[1]["reason"], "enough");
+  s->stop("again");   // asked once
+  EXPECT_EQ(down.all().size(), 2u);
+  s->remote_ended("stopped", "enough", {{"rig_samples_received", 16}});
   EXPECT_EQ(s->state(), SessionState::stopped);
   EXPECT_EQ(s->end_reason(), "enough");
   sessions.drain_store();
+  // the session stored nothing of it: the station's upload does (StationHub)
   const auto run = lab.store->get_run(s->run_id());
   ASSERT_TRUE(run);
-  EXPECT_EQ(run->summary.outcome, "stopped");
-  EXPECT_EQ(run->summary.samples_done, 11);
-  EXPECT_EQ(run->summary.rig, "gated-1");
+  EXPECT_EQ(run->summary.outcome, "running");
+  EXPECT_EQ(lab.store->trace_extent(s->run_id()).rows, 0);
 }
 
-TEST(LabSession, OnASourcePacedSessionAChangeIsQueuedForTheNextSampleAndCannotPause) {
+TEST(LabSession, OnARemoteSessionAChangeIsCheckedHereAndInEffectFromTheStationsSample) {
   TestLab lab;
   SessionManager sessions(*lab.store, lab.options, lab.metrics);
-  Gate gate;
+  Downlink down;
   auto ex = experiment(1.0);
-  auto source = std::make_unique<GatedSource>(ex, gate);
-  auto s = sessions.create(lab.ana, std::move(ex), std::move(source), true);
-  SampleThread runner(s, gate);
-  gate.release(6);
-  ASSERT_TRUE(eventually([&] { return s->status()["samples_done"] == 5; }));
-
-  const json changed = s->change({{"reference", {{"value_m", 0.006}}}});
-  EXPECT_EQ(changed["requested_at_sample"], 5);
-  EXPECT_EQ(changed["sample"], 6);
-  EXPECT_EQ(changed["pending"], true);
-  EXPECT_EQ(s->status()["reference"]["value_m"], 0.005);   // not in effect yet
-
+  auto source = std::make_unique<RemoteSource>(ex.sample_time_s, down);
+  auto s = sessions.create(lab.ana, std::move(ex), std::move(source), false);
   try {
-    s->pause();
-    ADD_FAILURE() << "a source-paced session paused";
+    s->change({{"reference", {{"value_m", 0.006}}}});
+    ADD_FAILURE() << "a change before the start";
   } catch (const DomainError& e) {
     EXPECT_EQ(e.kind(), ErrorKind::conflict);
-    EXPECT_STREQ(e.what(), "the gated rig cannot pause");
   }
-
-  gate.release(1);
-  ASSERT_TRUE(eventually([&] { return s->status()["samples_done"] == 6; }));
+  s->start();
+  const std::size_t cols = s->status()["columns"].size();
+  const auto r = rows(cols, 0, 5);
+  s->remote_rows(0, 5, static_cast<std::int64_t>(cols), r.data());
+  const json changed = s->change({{"reference", {{"value_m", 0.006}}}});
+  EXPECT_EQ(changed["requested_at_sample"], 5);
+  EXPECT_EQ(changed["pending"], true);
+  EXPECT_EQ(changed["change_seq"], 1);
+  EXPECT_FALSE(changed.contains("sample"));
+  EXPECT_EQ(s->status()["reference"]["value_m"], 0.005);   // not in effect yet
+  const auto sent = down.all();
+  ASSERT_EQ(sent.size(), 2u);
+  EXPECT_EQ(sent[1]["type"], "change");
+  EXPECT_EQ(sent[1]["change_seq"], 1);
+  EXPECT_EQ(sent[1]["change"], json({{"reference", {{"value_m", 0.006}}}}));
+  // a bad change is refused here, naming the field, and nothing goes down
+  EXPECT_THROW(s->change({{"reference", {{"value_m", "high"}}}}), config::ConfigError);
+  EXPECT_EQ(down.all().size(), 2u);
+  try {
+    s->pause();
+    ADD_FAILURE() << "a remote session paused";
+  } catch (const DomainError& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::conflict);
+    EXPECT_STREQ(e.what(), "the station's rig cannot pause");
+  }
+  s->remote_changed(7, changed, 1);
   EXPECT_EQ(s->status()["reference"]["value_m"], 0.006);
-  s->stop("done");
-  gate.release(1);
-  runner.join();
+  s->remote_lost("the link to rig station st was lost");
+  EXPECT_EQ(s->state(), SessionState::fault);
+  EXPECT_NE(s->end_reason().find("link"), std::string::npos);
   sessions.drain_store();
-  const auto run = lab.store->get_run(s->run_id());
-  ASSERT_TRUE(run);
-  ASSERT_EQ(run->changes.size(), 1u);
-  EXPECT_EQ(run->changes[0].sample, 6);
-  EXPECT_EQ(run->summary.metrics.value("gated_samples", 0), 42);   // the source's counters
+  EXPECT_EQ(lab.store->get_run(s->run_id())->summary.outcome, "running") << "its end comes with the station's upload";
 }
 
-TEST(LabSession, ASourceThatFailsEndsItsSessionAsAFaultWithTheReason) {
+TEST(LabSession, ARemoteSessionWhoseStationCannotBeReachedEndsAsAStoredFault) {
   TestLab lab;
   SessionManager sessions(*lab.store, lab.options, lab.metrics);
-  Gate gate;
+  Downlink down;
+  down.reachable = false;
   auto ex = experiment(1.0);
-  auto source = std::make_unique<GatedSource>(ex, gate);
+  auto source = std::make_unique<RemoteSource>(ex.sample_time_s, down);
   auto s = sessions.create(lab.ana, std::move(ex), std::move(source), true);
-  SampleThread runner(s, gate);
-  gate.release(4);
-  ASSERT_TRUE(eventually([&] { return s->status()["samples_done"] == 3; }));
-  gate.close();   // the rig is unplugged
-  runner.join();
   EXPECT_EQ(s->state(), SessionState::fault);
-  EXPECT_EQ(s->end_reason(), "the gated rig went away");
+  EXPECT_NE(s->end_reason().find("not connected"), std::string::npos) << s->end_reason();
   sessions.drain_store();
   const auto run = lab.store->get_run(s->run_id());
   ASSERT_TRUE(run);
-  EXPECT_EQ(run->summary.outcome, "fault");
-  EXPECT_EQ(run->summary.samples_done, 3);   // the samples before the fault are kept
+  EXPECT_EQ(run->summary.outcome, "fault") << "never started on the station: the session stores its end";
 }
 
 // The twin, ticked by the test (no scheduler): a session built and admitted by hand.
@@ -253,7 +243,6 @@ struct HandTicked {
 TEST(LabSession, OnTheTwinATickTakesTheSamplesDueOnTheWallClockAndNoMore) {
   HandTicked h(10.0);
   auto& s = *h.session;
-  EXPECT_FALSE(s.paced_by_source());
   EXPECT_EQ(s.status()["rig"], "sim:cauca-lowcost");
   std::this_thread::sleep_for(20ms);
   s.tick(std::chrono::steady_clock::now());

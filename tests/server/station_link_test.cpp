@@ -54,6 +54,11 @@ struct StationLab {
   }
 };
 
+// A hello of this protocol.
+std::string hello_text() {
+  return json{{"type", "hello"}, {"protocol", maglev::server::kStationProtocol}, {"software", "0.1.0"}}.dump();
+}
+
 // A WebSocket to the station link with the given Authorization (and Origin) header.
 struct RawLink {
   net::io_context io;
@@ -110,7 +115,7 @@ TEST(StationLink, ARigStationConnectsIsShownOnlineWithItsRoundTripAndOfflineWhen
       dup2(fileno(log), 2);
     }
     execl(MAGLEV_LAB_BIN, MAGLEV_LAB_BIN, "rig-station", "--server", server.c_str(), "--token-file", (dir + "/token").c_str(),
-          "--rigs", (dir + "/rigs.json").c_str(), static_cast<char*>(nullptr));
+          "--rigs", (dir + "/rigs.json").c_str(), "--spool", (dir + "/spool.sqlite").c_str(), static_cast<char*>(nullptr));
     _exit(127);
   }
   // online with its versions and rigs; the round trip once the first ping (5 s) came back
@@ -173,7 +178,7 @@ TEST(StationLink, AStationOfAnotherProtocolOrABadHelloIsToldWhy) {
   EXPECT_EQ(lab.station()["state"], "never_connected") << "a refused hello is no link";
   {
     RawLink link(lab.s.port(), "Bearer " + lab.token);
-    const auto answer = json::parse(link.say(R"({"type": "hello", "protocol": 1, "software": "0.1.0"})"), nullptr, false);
+    const auto answer = json::parse(link.say(hello_text()), nullptr, false);
     EXPECT_EQ(answer["type"], "welcome") << answer.dump();
     EXPECT_EQ(lab.until([](const json& j) { return j["state"] == "online"; }, 5)["state"], "online");
   }
@@ -184,7 +189,7 @@ TEST(StationLink, AStationOfAnotherProtocolOrABadHelloIsToldWhy) {
 // link at once, and a hello whose type is not a text is refused (it once stopped the server).
 TEST(StationLink, OneLinkPerStationRevokingEndsItAndOddHellosAreRefused) {
   StationLab lab;
-  const std::string hello = R"({"type": "hello", "protocol": 1, "software": "0.1.0"})";
+  const std::string hello = hello_text();
   {
     RawLink odd(lab.s.port(), "Bearer " + lab.token);
     const auto answer = json::parse(odd.say(R"({"type": 1, "protocol": 1, "software": "x"})"), nullptr, false);

@@ -233,13 +233,14 @@ try {
     // the station's process connects with it: online, with its versions; gone: offline, with why
     const tokenFile = path.join(fs.mkdtempSync(path.join(os.tmpdir(), 'station-')), 'token');
     fs.writeFileSync(tokenFile, token + '\n');
-    const station = spawn(bin, ['rig-station', '--server', url.replace('http://', 'ws://'), '--token-file', tokenFile], { stdio: 'ignore' });
+    const station = spawn(bin, ['rig-station', '--server', url.replace('http://', 'ws://'), '--token-file', tokenFile,
+      '--spool', path.join(path.dirname(tokenFile), 'spool.sqlite')], { stdio: 'ignore' });
     try {
       await until('the station online', async () => {
         await box.getByRole('button', { name: 'Refresh' }).click();
         return (await row.locator('td.st').innerText()) === 'online';
       }, 20000);
-      assert.match(await row.locator('td.st-link').innerText(), /^maglev-lab \S+, protocol 1 · no rigs · round trip /);
+      assert.match(await row.locator('td.st-link').innerText(), /^maglev-lab \S+, protocol 2 · no rigs · round trip /);
       await box.screenshot({ path: path.join(artifacts, 'admin-stations-online.png') });
     } finally {
       station.kill('SIGKILL');

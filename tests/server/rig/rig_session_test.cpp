@@ -546,10 +546,11 @@ TEST(RigSession, ABadRigFileStopsTheServerWithTheFieldNamed) {
   std::filesystem::remove_all(dir, ec);
 }
 
-// The control of a rig session answers at once (the rig's thread holds the session's lock only
-// between two samples), and a change or a stop lands at the sample after the one the session had
-// reached when it was asked: k + 1, as the answer says and the stored run shows.
-TEST(RigSession, StatusChangesAndStopAnswerAtOnceAndLandAtTheNextSample) {
+// The control of a rig session answers at once (the loop runs on the rig's station, here the
+// server's own), and a change or a stop lands at the next sample boundary the station reaches
+// after it was asked: after the sample the session had published (requested_at_sample), at the
+// sample the station reports, as the viewers' events and the stored run show.
+TEST(RigSession, StatusChangesAndStopAnswerAtOnceAndLandAtTheStationsNextSample) {
   const json doc = cauca_document(20.0);
   maglev::rig::Emulator emu(emulator_options(doc));
   emu.start();
@@ -584,8 +585,9 @@ TEST(RigSession, StatusChangesAndStopAnswerAtOnceAndLandAtTheNextSample) {
                    json{{"reference", {{"type", "constant"}, {"value_m", setpoint}}}}.dump(), &t);
     ASSERT_EQ(r.status, 200) << r.body;
     const json c = r.js();
-    EXPECT_EQ(c["sample"].get<long>(), c["requested_at_sample"].get<long>() + 1) << c.dump();
-    EXPECT_EQ(c["pending"], true);
+    EXPECT_EQ(c["pending"], true) << c.dump();
+    EXPECT_TRUE(c["requested_at_sample"].is_number()) << c.dump();
+    EXPECT_FALSE(c.contains("sample")) << "the station chooses the sample: " << c.dump();
     changes.push_back(c);
     worst_change = std::max(worst_change, t);
     std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -593,9 +595,12 @@ TEST(RigSession, StatusChangesAndStopAnswerAtOnceAndLandAtTheNextSample) {
   auto r = timed(http::verb::post, "/api/sessions/" + id + "/stop", "", &t);
   ASSERT_EQ(r.status, 200) << r.body;
   const double stop_s = t;
-  const long stop_at = r.js()["stop_at_sample"];
-  EXPECT_GT(stop_at, changes.back()["sample"].get<long>());
+  EXPECT_EQ(r.js()["stopping"], true) << r.body;
+  EXPECT_EQ(r.js()["pending"], true) << r.body;
   reader.join();
+  long stop_at = -1;
+  for (const auto& e : v.events)
+    if (e["event"] == "stopped") stop_at = e["sample"];
   std::printf("rig session: status at worst %.4f s, changes at worst %.4f s, stop %.4f s; stop at sample %ld\n",
               worst_status, worst_change, stop_s, stop_at);
   // loose wall-clock bounds: no answer waits for the rig (before, a stop took up to seconds)
@@ -604,15 +609,16 @@ TEST(RigSession, StatusChangesAndStopAnswerAtOnceAndLandAtTheNextSample) {
   EXPECT_LT(stop_s, 0.5);
   const json run = lab.run_summary(ana, s["run_id"]);
   EXPECT_EQ(run["outcome"], "stopped") << run.dump();
-  EXPECT_EQ(run["samples_done"], stop_at) << "the stop lands at the sample the answer named";
+  EXPECT_EQ(run["samples_done"], stop_at) << "the stop lands at the sample the station reported";
   const json stored = ana.request(http::verb::get, "/api/runs/" + std::to_string(s["run_id"].get<int>())).js();
   ASSERT_EQ(stored["changes"].size(), 2u) << stored["changes"].dump();
+  EXPECT_GT(stop_at, stored["changes"][1]["sample"].get<long>());
   const json trace = ana.request(http::verb::get, "/api/runs/" + std::to_string(s["run_id"].get<int>()) + "/trace.json").js();
   EXPECT_EQ(trace["rows"], stop_at);
   const auto ref = column_of(trace, "reference_m");
   for (size_t i = 0; i < 2; ++i) {
-    const long k = changes[i]["sample"];
-    EXPECT_EQ(stored["changes"][i]["sample"], k);
+    const long k = stored["changes"][i]["sample"];
+    EXPECT_GT(k, changes[i]["requested_at_sample"].get<long>()) << "a change lands after the sample it was asked at";
     ASSERT_LT(static_cast<size_t>(k), ref.size());
     const double value = changes[i]["reference"]["value_m"];
     EXPECT_NE(ref[static_cast<size_t>(k) - 1], value) << "sample " << k - 1 << " is before the change";
@@ -620,8 +626,8 @@ TEST(RigSession, StatusChangesAndStopAnswerAtOnceAndLandAtTheNextSample) {
   }
   bool event_at_k = false;
   for (const auto& e : v.events)
-    if (e["event"] == "changed") event_at_k = event_at_k || e["sample"] == changes[0]["sample"];
-  EXPECT_TRUE(event_at_k);
+    if (e["event"] == "changed") event_at_k = event_at_k || e["sample"] == stored["changes"][0]["sample"];
+  EXPECT_TRUE(event_at_k) << "the viewers are told the sample the station applied it at";
 }
 
 // A rig with a weaker actuator than its preset's: the trace holds the command the rig applied,

@@ -38,6 +38,11 @@ class Loop {
   bool step();
   // start() and step() to the end.
   void run();
+  // Records a sample another loop took: a rig station's, whose rows reach the lab server over
+  // the network (docs/rig-station.md). `row` holds trace().column_names() in order. The plant
+  // is neither started nor driven; the loop only counts the sample. Returns false (and records
+  // nothing) once every sample has been taken; throws ParameterError for a row of another width.
+  bool record(std::span<const double> row);
 
   // Swaps the reference from the next sample on (a live change); the caller keeps it alive.
   void set_reference(const Reference& reference) { reference_ = &reference; }

@@ -120,6 +120,9 @@ class App {
 
   // The physical rigs (null on a server without any): rig routes answer 404 "no physical rig".
   void set_rigs(RigManager* rigs);
+  RigManager* rigs();
+  // The registered station's name ("" when there is none of that id).
+  std::string station_name(std::int64_t station_id);
   static const std::vector<Route>& routes();
   const ServerOptions& options() const { return options_; }
   SessionManager& sessions();

@@ -5,22 +5,20 @@
 //   - lifecycle: created → running ⇄ paused → completed | stopped | fault (aborted is the store's
 //     word for a run a crash left behind);
 //   - control: start, pause, resume, stop and live changes answer at once and say at which sample
-//     they take effect;
+//     they take effect (or, on a rig, that the rig's station will say);
 //   - pacing: a wall-clock session (the twin) is ticked by the scheduler (scheduler.h) and takes
 //     every sample whose time has come (sample k is due at t0 + k·Ts of running time; one
-//     computed more than max(Ts, 1 ms) after its due time counts one late tick); a session
-//     paced by its source (a physical rig) is stepped by the source's thread through
-//     start_sampling/step_sampling, which wait for the rig's samples without the lock;
+//     computed more than max(Ts, 1 ms) after its due time counts one late tick); a remote
+//     session (a physical rig: its loop runs on the rig's station, docs/rig-station.md) records
+//     the rows the station uploads (remote_rows) and sends its start, stops and changes down to
+//     the station, which applies them at a sample it chooses and reports (remote_changed,
+//     remote_ended);
 //   - streaming: at the frame rate every sample since the last frame goes, as one binary frame
 //     (frame_codec.h, docs/streaming.md), to every viewer, events as JSON just before it; a
 //     viewer whose queue is full loses that frame alone;
-//   - storage: its samples go to the StoreWriter every half second, its changes and its end as
-//     they happen; a chunk the writer gives up ends the session as a fault.
-//
-// Control on a source-paced session. From start_sampling on only the source's thread touches the
-// loop and ends the session: stop() and change() queue their action and that thread applies it
-// at the next sample boundary, k + 1 where k is the last sample the session had published when
-// the action was asked for (docs/server.md, "Sessions on a physical rig").
+//   - storage: a twin's samples go to the StoreWriter every half second, its changes and its end
+//     as they happen; a chunk the writer gives up ends the session as a fault. A remote session's
+//     run is stored from the station's upload (StationHub), not by the session.
 #pragma once
 
 #include "maglev/server/admission.h"
@@ -74,10 +72,9 @@ class LabSession final : public Scheduled, public std::enable_shared_from_this<L
   std::int64_t owner_id() const { return owner_id_; }
   std::int64_t run_id() const { return run_id_; }
   const std::string& rig_id() const { return rig_id_; }
-  bool paced_by_source() const { return paced_by_source_; }
   // {id, run_id, state, preset, controller_type, rig, samples_done, samples_total, t_s,
-  //  late_ticks, viewers, columns, reference, controller, reason when ended; stopping and
-  //  stop_at_sample while a stop waits for the rig's next sample}
+  //  late_ticks, viewers, columns, reference, controller, reason when ended; stopping while a
+  //  stop waits for the rig's station}
   nlohmann::json status();
   SessionState state();
   std::string end_reason();   // "" until the session has ended
@@ -120,19 +117,18 @@ class LabSession final : public Scheduled, public std::enable_shared_from_this<L
   // Ended a minute ago (its run stays in the store).
   bool forgettable(time_point now) override;
 
-  // ---- a source-paced session, from its source's thread.
-  // Takes the first measurement (the rig's sample 0). Returns false once the session has ended
-  // (outcome fault with the reason when the source failed).
-  bool start_sampling();
-  // One sample: waits (without the lock) for the source's next sample, then applies what was
-  // asked meanwhile. Returns false once the session has ended (completed, stopped, or fault with
-  // the source's reason).
-  bool step_sampling();
-  // While it waits to be started: stops it after idle_timeout_s untouched, ends it when its
-  // storage failed. Returns false once it has ended.
-  bool idle_check();
-  // Ends it from the source's side (the rig went away before it started, say).
-  void fault(const std::string& reason);
+  // ---- a remote session (a rig station runs its loop), from the station's link (StationHub).
+  // The station's rows [first, first + count) of `columns` float64 values each, row-major,
+  // little-endian: those not recorded yet are, in order (a repeated row is skipped).
+  void remote_rows(std::int64_t first, std::int64_t count, std::int64_t columns, const unsigned char* data);
+  // The station applied the change numbered change_seq at `sample` (as recorded), or refused it.
+  void remote_changed(std::int64_t sample, const nlohmann::json& recorded, std::int64_t change_seq);
+  void remote_change_refused(std::int64_t change_seq, const std::string& error);
+  // The station ended the run (outcome completed | stopped | fault), with its metrics.
+  void remote_ended(const std::string& outcome, const std::string& reason, const nlohmann::json& metrics);
+  // The link to its station is gone: the session ends here (fault, with the reason); the run's
+  // end is stored when the station uploads it.
+  void remote_lost(const std::string& reason);
 
  private:
   // With mutex_ held:
@@ -149,15 +145,12 @@ class LabSession final : public Scheduled, public std::enable_shared_from_this<L
   void note_events(long sample);
   void record_change(PreparedChange&& change, long sample);
   void watch_viewers(time_point now);
-  // The source's thread, between two samples: publishes the sample and applies what was asked.
-  // Returns false once the session has ended.
-  bool between_samples();
   // The writer gave up a chunk of the trace (StoreWriter::Job::on_lost).
   void storage_lost(const std::string& error, std::int64_t first_sample);
 
   SessionContext ctx_;
   std::unique_ptr<SampleSource> source_;
-  const bool paced_by_source_;
+  const bool remote_;   // a rig station runs its loop: the station's upload stores the run
   const std::string rig_id_;
   const std::optional<std::pair<double, double>> rig_range_;   // the source's own command range
   std::unique_ptr<LiveRun> run_;
@@ -192,18 +185,13 @@ class LabSession final : public Scheduled, public std::enable_shared_from_this<L
   std::vector<std::weak_ptr<Viewer>> viewers_;
   std::string storage_fault_;       // set by the writer: the run's trace could not be stored
   long storage_fault_sample_ = 0;   // from this sample on
-  // A source-paced session from start_sampling on (runner_active_): only the source's thread
-  // touches the loop; stop() and change() queue their action for it.
-  bool runner_active_ = false;
-  std::optional<std::string> stop_request_;
-  long stop_at_ = 0;
-  struct PendingChange {
-    PreparedChange change;
-    long sample = 0;   // where it lands
-  };
-  std::deque<PendingChange> pending_changes_;
-  // Read without the lock by the scheduler for a source-paced session (it never takes its lock).
-  std::atomic<bool> finished_{false};
+  std::optional<std::string> stop_request_;   // a remote session's stop, sent to its station
+  // A remote session: started on its station (from then on the station's upload stores the
+  // run), the changes sent and not answered yet, the station's metrics of the run's end.
+  bool remote_started_ = false;
+  std::int64_t change_seq_ = 0;
+  std::size_t remote_changes_waiting_ = 0;
+  nlohmann::json remote_metrics_;
 };
 
 }  // namespace maglev::server

@@ -55,6 +55,10 @@ class LiveRun {
   PreparedChange prepare_change(const nlohmann::json& change, long at_sample);
   void install_change(PreparedChange&& change);
 
+  // A change another loop applied (a rig station's, reported with the sample where it took
+  // effect): what is in effect now, as status() shows it. The loop here is not touched.
+  void note_applied(const nlohmann::json& recorded);
+
   // What is in effect now.
   const nlohmann::json& current_reference() const { return reference_json_; }
   const nlohmann::json& current_controller() const { return controller_json_; }

@@ -1,26 +1,33 @@
-// The physical rigs of the server (declared in the --rigs file, docs/rig.md) and their queues.
+// The physical rigs of the lab and their queues: those of the server's own rig file (--rigs,
+// docs/rig.md) and those of the rig stations (docs/rig-station.md, addressed as rig@station).
 //
-// One thread per rig owns its serial device (ros2_control's one owner per device): it opens
-// the device, does the handshake (HELLO), watches the heartbeats while the rig is idle, and runs
-// the rig's session when there is one: each sample from the rig is one step of the core's Loop
-// and one command back (LabSession::step_sampling; the rig is the session's RigSource). A rig whose device is absent, unplugged
-// or silent is shown offline and retried every second; it never stops the server.
+// Every rig session runs the same way: its loop runs on a rig station, next to the rig (a
+// StationRunner: one thread per rig owns its serial device, configures it, watches it while
+// idle, and runs the session's Loop on its RigPlant). The server's own rigs are a rig station
+// in this process, linked by function calls; a rig station elsewhere is linked by its WebSocket
+// (server.cpp's StationSocket). Here the session is a StationSource's (Pacing::remote): its
+// samples come up the link, are streamed to its viewers and stored by the StationHub, and its
+// start, stops and changes go down the link. A rig whose device is absent, unplugged or silent
+// is shown offline with why (its station retries it every second); it never stops the server.
 //
-// Safety, on the server's side: a missing sample (rig_sample_timeout_periods), a fault the rig
-// reports or a vanished device ends the session with outcome fault and the reason, and the rig
-// is told to go safe; a session whose last viewer has been gone rig_viewer_timeout_s is stopped
-// (LabSession); at every end of a session the rig gets SAFE. Every command is clamped to the
-// rig's declared range (and rate) by the driver before it is sent, and the clamps are counted in
-// the run's metrics (rig_commands_clamped).
+// Safety, on the station's side: a missing sample (rig_sample_timeout_periods), a fault the rig
+// reports or a vanished device ends the run with outcome fault and the reason, and the rig is
+// told to go safe; every command is clamped to the rig's declared range (and rate) by the
+// driver, the clamps counted in the run's metrics (rig_commands_clamped). On the server's side:
+// a session whose last viewer has been gone rig_viewer_timeout_s is stopped (LabSession).
 //
 // Sharing: one session per rig at a time; a RigQueue per rig grants slots first come, first
 // served (slot_s of the rig's config; released early when its holder leaves or is idle for
 // rig_idle_s); a session on a rig needs the caller to hold its slot; with gating, also a
 // completed run of the same experiment on the simulated twin without contact events.
-// Instructors see the queue, end a slot, and take a rig out of (or back into) service.
+// Instructors see the queue, end a slot, and take a rig out of (or back into) service. A
+// station whose link is gone shows its rigs offline with the reason and takes no new session.
 #pragma once
 
 #include "maglev/rig/rig_config.h"
+#include "maglev/server/station_hub.h"
+#include "maglev/server/station_link.h"
+#include "maglev/server/station_runner.h"
 #include "maglev/server/rig_queue.h"
 #include "maglev/server/session_manager.h"
 #include "maglev/server/store.h"
@@ -28,6 +35,8 @@
 #include <nlohmann/json.hpp>
 
 #include <atomic>
+#include <map>
+#include <thread>
 #include <memory>
 #include <string>
 #include <vector>
@@ -36,7 +45,7 @@ namespace maglev::server {
 
 class RigManager {
  public:
-  // Starts one thread per rig. An empty list is a server without physical rigs.
+  // Starts this server's own rig station for `rigs` (none: no station in this process).
   RigManager(std::vector<rig::RigConfig> rigs, SessionManager& sessions, Store& store, const ServerOptions& options);
   ~RigManager();   // shutdown()
   RigManager(const RigManager&) = delete;
@@ -60,24 +69,47 @@ class RigManager {
   std::shared_ptr<LabSession> create_session(const User& user, const std::string& rig_id, config::Experiment experiment,
                                              bool start);
 
-  // Ends every rig's session (stopped, "server shut down"), sends SAFE, stops the threads.
+  // Ends the own rigs' sessions (stopped, "server shut down"; their rigs get SAFE), stops the
+  // threads.
   void shutdown();
+
+  // ---- the rig stations' links (server.cpp's StationSocket).
+  // A station's link was welcomed: its rigs (from its hello) appear, offline until it reports
+  // their state; `send` reaches the link.
+  void station_connected(std::int64_t station_id, const std::string& name, const StationHello& hello,
+                         std::uint64_t serial, StationHub::Send send);
+  // A message of the station after its hello. Returns "" or why it is refused (the link ends).
+  std::string station_message(std::int64_t station_id, std::uint64_t serial, const std::string& text);
+  // The link of that serial ended: its rigs go offline with the reason, its live sessions end.
+  void station_gone(std::int64_t station_id, std::uint64_t serial, const std::string& reason);
 
  private:
   struct Rig;
   Rig& find(const std::string& id);
+  // The rig rig@station, made (offline) when it is new. With rigs_mutex_ held.
+  Rig& station_rig(std::int64_t station_id, const std::string& station, const std::string& rig, const std::string& preset);
+  void housekeeping();   // the stations' rigs: ended sessions, slots run out (a thread)
+  std::vector<Rig*> all_rigs() const;
   nlohmann::json describe_locked(const Rig& r, const User& viewer) const;
-  void rig_loop(Rig& r);
-  void run_session(Rig& r, const std::shared_ptr<LabSession>& s);
   void release(Rig& r, const RigQueue::Release& why);   // with r.mutex held
-  void sleep_for(std::chrono::milliseconds d);
+  // With r.mutex held: a session that has ended leaves the rig (and, ended for want of a viewer,
+  // its holder's slot); a slot that ran out is released.
+  void settle(Rig& r);
   bool passed_gating(const User& user, const nlohmann::json& expanded_document, const std::string& preset);
 
   SessionManager& sessions_;
   Store& store_;
   ServerOptions options_;
+  mutable std::mutex rigs_mutex_;   // the list (a station's new rig is added while others run)
   std::vector<std::unique_ptr<Rig>> rigs_;
   std::atomic<bool> stopping_{false};
+  StationHub hub_;
+  // This server's own rigs (--rigs): a rig station in this process, its link function calls.
+  static constexpr std::int64_t kOwnStation = -1;
+  std::unique_ptr<StationRunner> own_station_;
+  std::mutex stations_mutex_;
+  std::map<std::int64_t, std::pair<std::uint64_t, std::string>> station_links_;   // each station's live link: serial, name
+  std::thread housekeeping_;
 };
 
 }  // namespace maglev::server

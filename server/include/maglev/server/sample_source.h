@@ -4,9 +4,11 @@
 // pacings exist:
 //   - wall_clock: the twin. The plant answers at once, so the scheduler (scheduler.h) steps the
 //     loop whenever samples are due on the wall clock (sample k at t0 + k·Ts of running time).
-//   - own_samples: a physical rig (and later a rig station on the network). Each step of the
-//     loop waits for the rig's next sample, so the source's own thread steps the session
-//     (LabSession::start_sampling / step_sampling) and the scheduler leaves it alone.
+//   - remote: a physical rig (docs/rig-station.md). The loop runs on the rig's station (this
+//     server's own, in its process, or a rig station elsewhere); its
+//     samples arrive already taken and the session records them (LabSession::remote_rows); the
+//     session's start, stops and changes go to the station (remote_start, remote_stop,
+//     remote_change), which applies them at a sample it chooses and reports back.
 // A source that can hold its plant still (the twin) can pause; a rig cannot.
 #pragma once
 
@@ -15,6 +17,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
@@ -22,9 +25,11 @@
 
 namespace maglev::server {
 
+class LabSession;
+
 class SampleSource {
  public:
-  enum class Pacing { wall_clock, own_samples };
+  enum class Pacing { wall_clock, remote };
   virtual ~SampleSource() = default;
 
   virtual Pacing pacing() const = 0;
@@ -38,6 +43,15 @@ class SampleSource {
   virtual nlohmann::json extra_metrics() const { return nullptr; }
   // Why a running session on this source cannot pause, or "" when it can.
   virtual std::string pause_refusal() const { return ""; }
+  // A remote source: what the session asks of the station that runs its loop. Called with the
+  // session's lock held: they queue and return.
+  // remote_start returns false when the station cannot be reached now (the session then ends).
+  virtual bool remote_start(std::int64_t /*run_id*/, const std::string& /*session_id*/,
+                            const nlohmann::json& /*document*/, std::weak_ptr<LabSession> /*session*/) {
+    return false;
+  }
+  virtual void remote_stop(std::int64_t /*run_id*/, const std::string& /*reason*/) {}
+  virtual void remote_change(std::int64_t /*run_id*/, std::int64_t /*change_seq*/, const nlohmann::json& /*change*/) {}
 };
 
 // The simulated twin of the experiment's preset (sim::make_simulated_rig), paced by the wall clock.

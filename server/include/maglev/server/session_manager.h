@@ -60,6 +60,8 @@ class SessionManager {
   // Blocks until every queued store job is done (tests, shutdown).
   void drain_store();
   const TraceBudget& trace_budget() const { return admission_.budget(); }
+  // The writer of every session's store writes (a rig station's uploads go through it too).
+  StoreWriter& writer() { return writer_; }
 
  private:
   std::shared_ptr<LabSession> admit(const User& owner, std::shared_ptr<LabSession> s, bool start);

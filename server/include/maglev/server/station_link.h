@@ -19,8 +19,17 @@
 namespace maglev::server {
 
 // The version of the station <-> server messages. A station of another version is refused with
-// a message naming both.
-inline constexpr int kStationProtocol = 1;
+// a message naming both. 1: the hello only; 2: sessions run on the station (start, change,
+// stop; started, changed, chunk, ended, acknowledged from the station's spool).
+inline constexpr int kStationProtocol = 2;
+// The separator of a station's rig's id on the server: "cauca-1@etse-101" (rig@station). It is
+// in neither a rig's id (A-Z a-z 0-9 . _ -) nor a station's name (a-z 0-9 -), and the router
+// does not split a path segment on it.
+inline constexpr char kStationRigSeparator = '@';
+// Bounds of what a station sends (a chunk's rows and columns, a text's bytes).
+inline constexpr long kMaxChunkSamples = 5000;
+inline constexpr long kMaxChunkColumns = 64;
+inline constexpr std::size_t kMaxStationMessageBytes = 1 << 20;
 inline constexpr const char* kStationLinkPath = "/api/stations/link";
 
 // {"type": "hello", "protocol": 1, "software": "0.1.0", "rigs": [{"id", "preset"}, ...]}
@@ -36,6 +45,38 @@ std::string station_hello_text(const StationHello& hello);
 // What the server answers: welcome, or the refusal that names why (a station of another protocol).
 std::string station_welcome_text(const std::string& software);
 std::string station_refusal_text(const std::string& error);
+
+// A message of a station after its hello, parsed and bounded (parse_station_message throws
+// std::invalid_argument naming the field). Those about a run carry `seq`, the station's spool
+// number that the server acknowledges (ack) once what it says is stored.
+struct StationMessage {
+  enum class Type { rigs, started, changed, change_refused, chunk, ended };
+  Type type = Type::rigs;
+  std::int64_t seq = 0;
+  std::int64_t run = 0;
+  nlohmann::json rigs;                  // rigs: [{id, preset, state, reason, firmware, sample_time_s, command_min, command_max}]
+  std::int64_t change_seq = 0;          // changed, change_refused: the server's number of the change
+  std::int64_t sample = 0;              // started, changed: where; ended: the samples the run took
+  nlohmann::json change;                // changed: as the station applied it
+  std::string text;                     // change_refused: error; ended: reason
+  std::string outcome;                  // ended: completed | stopped | fault
+  nlohmann::json metrics;               // ended: object or null
+  std::int64_t first = 0, count = 0, columns = 0;   // chunk
+  std::vector<unsigned char> data;      // chunk: count * columns float64, row-major, little-endian
+};
+StationMessage parse_station_message(const std::string& text);
+const char* to_string(StationMessage::Type type);
+
+// What the server sends a station (its messages are parsed by the station runner).
+std::string station_start_text(std::int64_t run, const std::string& session, const std::string& rig,
+                               const nlohmann::json& document);
+std::string station_change_text(std::int64_t run, std::int64_t change_seq, const nlohmann::json& change);
+std::string station_stop_text(std::int64_t run, const std::string& reason);
+std::string station_ack_text(std::int64_t seq);
+
+// Base64 (the standard alphabet, padded) of a chunk's bytes, and back (nullopt when it is not).
+std::string to_base64(const std::vector<unsigned char>& bytes);
+std::optional<std::vector<unsigned char>> from_base64(const std::string& text, std::size_t max_bytes);
 
 // The stations connected now. Thread-safe.
 class StationRegistry {

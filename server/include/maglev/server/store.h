@@ -193,7 +193,8 @@ class Store {
                                std::int64_t late_ticks) = 0;
   virtual void finish_run(std::int64_t run_id, const RunFinish& finish) = 0;
   // At start-up: every run still "running" (left by a crash) becomes "aborted" with the reason
-  // given and the samples it has stored. Returns how many.
+  // given and the samples it has stored. Returns how many. A rig station's run (its rig is
+  // rig@station) stays running: its station uploads its end (docs/rig-station.md).
   virtual int abort_running_runs(const std::string& reason, std::int64_t now_ms) = 0;
   virtual RunPage list_runs(const RunQuery& query) = 0;
   virtual std::optional<RunDetail> get_run(std::int64_t run_id) = 0;

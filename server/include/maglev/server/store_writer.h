@@ -35,6 +35,9 @@ class StoreWriter {
     std::int64_t first_sample = 0;     // a chunk's
     // A chunk given up after kWriteAttempts: called on the writer thread with the last error.
     std::function<void(const std::string& error, std::int64_t first_sample)> on_lost;
+    // Called on the writer thread once the job's writes are committed (never for a job that
+    // failed or was skipped): a rig station's upload is acknowledged here (station_hub.h).
+    std::function<void()> on_stored;
     int attempts = 0;
   };
 
