@@ -22,6 +22,8 @@ namespace {
 constexpr auto kFlushInterval = std::chrono::milliseconds(500);
 // Changes sent to a rig station that it has not answered yet.
 constexpr std::size_t kMaxPendingChanges = 16;
+// A rig's station that has sent no sample this long after the start is asked to stop.
+constexpr std::chrono::seconds kRemoteStartWithin{15};
 // An ended session is forgotten this long after its end.
 constexpr auto kForgetAfter = std::chrono::seconds(60);
 
@@ -174,7 +176,8 @@ void LabSession::start() {
   last_action_ = now;
   add_event({{"event", "started"}, {"sample", 0}});
   if (remote_) {
-    remote_started_ = source_->remote_start(run_id_, id_, run_->experiment().document, weak_from_this());
+    remote_started_ = source_->remote_start(run_id_, id_, run_->experiment().document, run_->loop().samples_total(),
+                                            static_cast<std::int64_t>(columns_.size()), weak_from_this());
     if (!remote_started_) finish(SessionState::fault, "the rig's station is not connected: the run did not start");
   }
 }
@@ -334,6 +337,19 @@ void LabSession::tick(time_point) {
       // session nobody watches is stopped (at the station's next sample).
       if (now >= next_frame_) send_frame(now);
       watch_viewers(now);
+      // A station that never starts the run (its start was lost, the rig hangs): asked to stop
+      // after kRemoteStartWithin, and ended here (stored as a fault) after twice that.
+      if (!ended() && published_ == 0) {
+        const auto waited = now - t0_;
+        if (waited > 2 * kRemoteStartWithin) {
+          remote_started_ = false;   // nothing of it reached the store: the session stores its end
+          finish(SessionState::fault, "the rig's station did not start the run within " +
+                                          std::to_string(2 * kRemoteStartWithin.count()) + " s");
+        } else if (waited > kRemoteStartWithin && !stop_request_) {
+          stop_request_ = "the rig's station did not start the run within " + std::to_string(kRemoteStartWithin.count()) + " s";
+          source_->remote_stop(run_id_, *stop_request_);
+        }
+      }
     } else if (!storage_fault_.empty()) {
       finish(SessionState::fault, storage_fault_);
     } else if (state_ == SessionState::running) {

@@ -80,6 +80,7 @@ RigManager::RigManager(std::vector<rig::RigConfig> rigs, SessionManager& session
                                                : std::filesystem::path(options_.database + ".rig-spool");
     ro.sample_timeout_periods = options_.rig_sample_timeout_periods;
     ro.realtime_priority = options_.rig_realtime_priority;
+    ro.server_silence_s = 0;   // a link of function calls cannot go silent
     ro.log = [](const std::string& line) { std::fprintf(stderr, "maglev-lab: %s\n", line.c_str()); };
     own_station_ = std::make_unique<StationRunner>(std::move(configs), ro);
     StationHello hello;
@@ -90,8 +91,15 @@ RigManager::RigManager(std::vector<rig::RigConfig> rigs, SessionManager& session
         std::fprintf(stderr, "maglev-lab: this server's rig station refused %s\n", why.c_str());
     });
     own_station_->link_up([this](std::string text) {
-      if (const std::string why = station_message(kOwnStation, 1, text); !why.empty())
-        std::fprintf(stderr, "maglev-lab: a message of this server's rig station was refused: %s\n", why.c_str());
+      std::string why;
+      try {
+        why = station_message(kOwnStation, 1, text);
+      } catch (const std::exception& e) {
+        why = std::string("internal error: ") + e.what();
+      }
+      if (!why.empty())
+        std::fprintf(stderr, "maglev-lab: a message of this server's rig station was refused: %s\n",
+                     config::excerpt(why, 300).c_str());
     });
   }
   // The registered stations' rigs, offline until their station connects (from its last hello).
@@ -121,6 +129,10 @@ void RigManager::shutdown() {
   // link stays up until the runner has sent them); a rig station's runs are stopped by
   // SessionManager::shutdown.
   if (own_station_) own_station_->shutdown("server shut down");
+  // Their ends are queued: stored before the hub goes (its acks reach the runner, which is
+  // still here); later sends go nowhere.
+  sessions_.writer().drain();
+  hub_.close_all();
 }
 
 std::vector<RigManager::Rig*> RigManager::all_rigs() const {
@@ -347,7 +359,17 @@ void RigManager::station_connected(std::int64_t station_id, const std::string& n
   std::vector<Rig*> of_station;
   {
     std::lock_guard lock(rigs_mutex_);
-    for (const auto& rig : hello.rigs) station_rig(station_id, name, rig["id"], rig["preset"]);
+    std::size_t known = 0;
+    for (const auto& r : rigs_)
+      if (r->station_id == station_id) ++known;
+    for (const auto& rig : hello.rigs) {
+      const std::string id = name.empty() ? rig["id"].get<std::string>() : rig["id"].get<std::string>() + kStationRigSeparator + name;
+      bool exists = false;
+      for (const auto& r : rigs_) exists = exists || r->config.id == id;
+      if (!exists && known >= 64) break;   // at most 64 rigs a station, ever listed
+      if (!exists) ++known;
+      station_rig(station_id, name, rig["id"], rig["preset"]);
+    }
     for (auto& r : rigs_)
       if (r->station_id == station_id) of_station.push_back(r.get());
   }
@@ -378,7 +400,16 @@ std::string RigManager::station_message(std::int64_t station_id, std::uint64_t s
   {
     std::lock_guard lock(rigs_mutex_);
     std::set<std::string> named;
+    std::size_t known = 0;
+    for (const auto& r : rigs_)
+      if (r->station_id == station_id) ++known;
     for (const auto& rig : m.rigs) {
+      const std::string id = name.empty() ? rig["id"].get<std::string>() : rig["id"].get<std::string>() + kStationRigSeparator + name;
+      bool exists = false;
+      for (const auto& r : rigs_) exists = exists || r->config.id == id;
+      // A station's rigs are listed for good (offline when it no longer has them): at most 64.
+      if (!exists && known >= 64) return "a station has at most 64 rigs";
+      if (!exists) ++known;
       Rig& r = station_rig(station_id, name, rig["id"], rig["preset"]);
       named.insert(r.config.id);
       updates.emplace_back(&r, rig);
@@ -407,6 +438,10 @@ void RigManager::station_gone(std::int64_t station_id, std::uint64_t serial, con
   for (Rig* r : all_rigs()) {
     if (r->station_id != station_id) continue;
     std::lock_guard lock(r->mutex);
+    {
+      std::lock_guard links(stations_mutex_);   // a newer link came meanwhile: its rigs stay up
+      if (station_links_.count(station_id)) continue;
+    }
     r->station_up = false;
     r->station_reason = "its rig station " + r->station + " is offline: " + config::excerpt(reason, 200);
   }

@@ -59,11 +59,19 @@ bool StationHub::connected(std::int64_t station_id) const {
   return links_.count(station_id) > 0;
 }
 
-void StationHub::track(std::int64_t run_id, std::int64_t station_id, std::weak_ptr<LabSession> session) {
+void StationHub::track(std::int64_t run_id, std::int64_t station_id, std::weak_ptr<LabSession> session,
+                       std::int64_t samples_total, std::int64_t columns) {
   std::lock_guard lock(mutex_);
   sessions_[run_id] = {station_id, std::move(session)};
-  Upload& u = uploads_[run_id];
-  u.station_id = station_id;
+  Upload u;
+  u.planned = samples_total;
+  u.columns = columns;
+  uploads_[{station_id, run_id}] = std::move(u);
+}
+
+void StationHub::close_all() {
+  std::lock_guard lock(mutex_);
+  links_.clear();
 }
 
 std::shared_ptr<LabSession> StationHub::live(std::int64_t run_id) {
@@ -75,17 +83,20 @@ std::shared_ptr<LabSession> StationHub::live(std::int64_t run_id) {
   return s;
 }
 
-StationHub::Upload& StationHub::upload_of(std::int64_t station_id, std::int64_t run_id, std::unique_lock<std::mutex>& lock) {
-  if (auto it = uploads_.find(run_id); it != uploads_.end()) return it->second;
-  // First seen since this server started (it restarted, or the run was made by another): what
-  // the store holds. No job of this run was queued by this process, so the store is up to date.
-  if (!links_.count(station_id)) return uploads_[run_id];   // unreachable: message() checked the link
-  const std::string name = links_[station_id].name;
+StationHub::Upload* StationHub::upload_of(std::int64_t station_id, std::int64_t run_id, std::unique_lock<std::mutex>& lock) {
+  if (auto it = uploads_.find({station_id, run_id}); it != uploads_.end()) return &it->second;
+  // First seen since this server started (it restarted, or the link came back after the live
+  // session ended): what the store holds. No job of this upload is queued now (an entry is
+  // forgotten only once its jobs are done), so the store is up to date.
+  auto link = links_.find(station_id);
+  if (link == links_.end()) return nullptr;
+  const std::string name = link->second.name;
   lock.unlock();
   Upload u;
-  u.station_id = station_id;
+  bool exists = false;
   try {
     const auto detail = store_.get_run(run_id);
+    exists = detail.has_value();
     // A station's runs are on rig@station; the lab server's own station's on a rig id alone.
     const std::string suffix = std::string(1, kStationRigSeparator) + name;
     const std::string rig = detail ? detail->summary.rig : std::string();
@@ -95,20 +106,39 @@ StationHub::Upload& StationHub::upload_of(std::int64_t station_id, std::int64_t 
       u.foreign = true;
     } else {
       u.rows = store_.trace_extent(run_id).rows;
-      for (const auto& c : detail->changes) u.changes.insert(c.sample);
+      u.planned = detail->summary.samples_planned;
+      u.columns = static_cast<std::int64_t>(detail->columns.size());
+      for (const auto& c : detail->changes) u.changes.insert({c.sample, c.change.dump()});
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "maglev-lab: station upload of run %lld: %s\n", static_cast<long long>(run_id),
                  config::excerpt(e.what(), 300).c_str());
-    u.foreign = true;
+    lock.lock();
+    return nullptr;
   }
   lock.lock();
-  return uploads_.emplace(run_id, std::move(u)).first->second;
+  if (!exists) return nullptr;   // nothing is kept of a run that does not exist (it may be made later)
+  return &uploads_.emplace(Key{station_id, run_id}, std::move(u)).first->second;
 }
 
-void StationHub::ack_after(StoreWriter::Job job, std::int64_t station_id, std::int64_t seq) {
-  job.on_stored = [this, station_id, seq] { send(station_id, station_ack_text(seq)); };
+void StationHub::ack_after(StoreWriter::Job job, std::int64_t station_id, std::int64_t run_id, std::int64_t seq, bool ends) {
+  job.on_stored = [this, station_id, run_id, seq, ends] {
+    {
+      std::lock_guard lock(mutex_);
+      --in_flight_[station_id];
+      if (ends) uploads_.erase({station_id, run_id});
+    }
+    send(station_id, station_ack_text(seq));
+  };
+  // Nothing of it stored: the station keeps it (no ack) and sends it again after its next
+  // reconnect; what was counted of the upload is read again from the store then.
+  job.on_failed = [this, station_id, run_id] {
+    std::lock_guard lock(mutex_);
+    --in_flight_[station_id];
+    uploads_.erase({station_id, run_id});
+  };
   if (!job.run) job.run = [](Store&) {};
+  if (job.run_id == 0) job.run_id = run_id;
   writer_.enqueue(std::move(job));
 }
 
@@ -119,35 +149,52 @@ std::string StationHub::message(std::int64_t station_id, std::uint64_t serial, c
     auto it = links_.find(station_id);
     if (it == links_.end() || it->second.serial != serial) return "";   // a replaced link's last words
   }
-  Upload& u = upload_of(station_id, m.run, lock);
-  if (u.station_id != station_id) return "run " + std::to_string(m.run) + " is not this station's";
+  if (in_flight_[station_id] >= kMaxInFlight)
+    return "the station sends faster than the lab stores: " + std::to_string(kMaxInFlight) + " messages wait for the store";
+  ++in_flight_[station_id];   // until its job is stored or fails (ack_after)
   const std::int64_t run = m.run;
+  Upload* found = upload_of(station_id, run, lock);
   StoreWriter::Job job;
-  job.run_id = run;
-  if (u.foreign || u.ended) {
-    // A run this station does not run (deleted since, or another's), or one whose end is stored:
-    // nothing to store; acknowledged so that the station's spool lets it go.
+  if (!found || found->foreign || found->ended) {
+    // A run that does not exist (deleted since), another's, or one whose end is stored: nothing
+    // to store; acknowledged so that the station's spool lets it go. One it still runs is told
+    // to stop.
+    const bool running_there = found && found->foreign && !found->stop_sent && m.type != T::ended;
+    if (running_there) found->stop_sent = true;
     lock.unlock();
-    if (u.foreign && m.type == T::chunk)
+    if (running_there || (!found && m.type == T::chunk))
       send(station_id, station_stop_text(run, "the lab server has no running run " + std::to_string(run)));
-    ack_after(std::move(job), station_id, m.seq);
+    ack_after(std::move(job), station_id, run, m.seq);
     return "";
   }
+  Upload& u = *found;
   auto session_of = [&]() {
     lock.unlock();
-    return live(run);
+    auto s = live(run);
+    if (!s && m.type != T::ended) {
+      // Still running at the station with nobody here to watch or stop it (the link dropped and
+      // came back within the grace period, or the server restarted): it stops now (told once).
+      bool first = false;
+      {
+        std::lock_guard again(mutex_);
+        auto it = uploads_.find({station_id, run});
+        if (it != uploads_.end() && !it->second.stop_sent) first = it->second.stop_sent = true;
+      }
+      if (first)
+        send(station_id, station_stop_text(run, "the lab server has no live session for this run any more (its link was "
+                                                "lost, or the server restarted): stopped, nobody could watch it"));
+    }
+    return s;
   };
   switch (m.type) {
     case T::rigs: break;
     case T::started: {
-      auto s = session_of();
-      if (!s)   // the server restarted meanwhile: nobody watches it, so it stops
-        send(station_id, station_stop_text(run, "the lab server has no live session for this run (it restarted)"));
-      ack_after(std::move(job), station_id, m.seq);
+      session_of();
+      ack_after(std::move(job), station_id, run, m.seq);
       return "";
     }
     case T::changed: {
-      const bool fresh = u.changes.insert(m.sample).second;
+      const bool fresh = u.changes.insert({m.sample, m.change.dump()}).second;
       if (fresh) {
         job.kind = StoreWriter::Job::Kind::change;
         job.bytes = 256;
@@ -155,33 +202,43 @@ std::string StationHub::message(std::int64_t station_id, std::uint64_t serial, c
         job.run = [run, rc](Store& st) { st.add_change(run, rc); };
       }
       auto s = session_of();
-      if (s && fresh) s->remote_changed(m.sample, m.change, m.change_seq);
-      ack_after(std::move(job), station_id, m.seq);
+      if (s) s->remote_changed(m.sample, m.change, m.change_seq);
+      ack_after(std::move(job), station_id, run, m.seq);
       return "";
     }
     case T::change_refused: {
       auto s = session_of();
       if (s) s->remote_change_refused(m.change_seq, m.text);
-      ack_after(std::move(job), station_id, m.seq);
+      ack_after(std::move(job), station_id, run, m.seq);
       return "";
     }
     case T::chunk: {
-      const std::int64_t end = m.first + m.count;
+      if (m.columns != u.columns) {
+        std::fprintf(stderr, "maglev-lab: station %lld sent run %lld's rows %lld wide; its trace has %lld columns: dropped\n",
+                     static_cast<long long>(station_id), static_cast<long long>(run), static_cast<long long>(m.columns),
+                     static_cast<long long>(u.columns));
+        lock.unlock();
+        ack_after(std::move(job), station_id, run, m.seq);
+        return "";
+      }
       if (m.first > u.rows) {
         // Rows before it were never received: a station sends its spool in order, so this is a
         // station that lost them. Not acknowledged; the run's stored trace ends where it is.
         std::fprintf(stderr, "maglev-lab: station %lld sent run %lld's rows from %lld, stored up to %lld: refused\n",
                      static_cast<long long>(station_id), static_cast<long long>(run), static_cast<long long>(m.first),
                      static_cast<long long>(u.rows));
+        --in_flight_[station_id];
         return "";
       }
+      const std::int64_t end = std::min(m.first + m.count, u.planned);   // never more rows than the run has
       if (end > u.rows) {
         const std::int64_t skip = u.rows - m.first;
         auto chunk = std::make_shared<TraceChunk>();
         chunk->first_sample = u.rows;
         chunk->sample_count = end - u.rows;
         const std::size_t row_bytes = static_cast<std::size_t>(m.columns) * 8;
-        chunk->data.assign(m.data.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(skip) * row_bytes), m.data.end());
+        const auto from = m.data.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(skip) * row_bytes);
+        chunk->data.assign(from, from + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(end - u.rows) * row_bytes));
         job.kind = StoreWriter::Job::Kind::chunk;
         job.bytes = chunk->data.size();
         job.first_sample = u.rows;
@@ -193,7 +250,7 @@ std::string StationHub::message(std::int64_t station_id, std::uint64_t serial, c
       }
       auto s = session_of();
       if (s) s->remote_rows(m.first, m.count, m.columns, m.data.data());
-      ack_after(std::move(job), station_id, m.seq);
+      ack_after(std::move(job), station_id, run, m.seq);
       return "";
     }
     case T::ended: {
@@ -209,10 +266,11 @@ std::string StationHub::message(std::int64_t station_id, std::uint64_t serial, c
       job.run = [run, f](Store& st) { st.finish_run(run, f); };
       auto s = session_of();
       if (s) s->remote_ended(m.outcome, m.text, m.metrics);
-      ack_after(std::move(job), station_id, m.seq);
+      ack_after(std::move(job), station_id, run, m.seq, true);
       return "";
     }
   }
+  --in_flight_[station_id];
   return "";
 }
 

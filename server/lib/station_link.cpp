@@ -5,6 +5,7 @@
 
 #include <sodium.h>
 
+#include <cctype>
 #include <cmath>
 #include <cstring>
 
@@ -43,6 +44,25 @@ std::string any_text(const json& j, const char* key, std::size_t max) {
 
 constexpr std::int64_t kMaxId = std::int64_t{1} << 53;
 
+// A station's text as JSON, with the HTTP side's limits (nesting depth, UTF-8, number range):
+// a deep [[[[... must not exhaust a network thread's stack in a later copy or dump.
+json parse_bounded(const std::string& text, const char* what) {
+  try {
+    return config::parse_json_text(text);
+  } catch (const config::JsonTextError& e) {
+    throw std::invalid_argument(std::string(what) + " is not JSON the server reads: " + config::excerpt(e.what(), 200));
+  }
+}
+
+// A rig's id as a rig file allows it: 1 to 16 of A-Z a-z 0-9 . _ -
+std::string rig_id_field(const json& r) {
+  const std::string id = text_field(r, "id", 16);
+  for (char c : id)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '_' && c != '-')
+      throw std::invalid_argument("id: must be 1 to 16 of A-Z a-z 0-9 . _ -");
+  return id;
+}
+
 }  // namespace
 
 const char* to_string(StationMessage::Type t) {
@@ -59,8 +79,8 @@ const char* to_string(StationMessage::Type t) {
 
 StationMessage parse_station_message(const std::string& text) {
   if (text.size() > kMaxStationMessageBytes) throw std::invalid_argument("the message is longer than 1 MiB");
-  const json j = json::parse(text, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("the message is not a JSON object");
+  const json j = parse_bounded(text, "the message");
+  if (!j.is_object()) throw std::invalid_argument("the message is not a JSON object");
   const std::string type = any_text(j, "type", 40);
   StationMessage m;
   if (type == "rigs") {
@@ -73,7 +93,7 @@ StationMessage parse_station_message(const std::string& text) {
       const std::string at = "rigs[" + std::to_string(i) + "].";
       if (!r.is_object()) throw std::invalid_argument(at + ": must be an object");
       try {
-        json out = {{"id", text_field(r, "id", 64)},
+        json out = {{"id", rig_id_field(r)},
                     {"preset", text_field(r, "preset", 64)},
                     {"state", text_field(r, "state", 20)},
                     {"reason", any_text(r, "reason", 400)},
@@ -180,8 +200,9 @@ std::optional<std::vector<unsigned char>> from_base64(const std::string& text, s
 }
 
 StationHello parse_station_hello(const std::string& text) {
-  const json j = json::parse(text, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("the hello is not a JSON object");
+  if (text.size() > kMaxStationMessageBytes) throw std::invalid_argument("the hello is longer than 1 MiB");
+  const json j = parse_bounded(text, "the hello");
+  if (!j.is_object()) throw std::invalid_argument("the hello is not a JSON object");
   if (!j.contains("type") || !j["type"].is_string() || j["type"] != "hello")
     throw std::invalid_argument("type: the first message must be a hello");
   StationHello h;
@@ -197,7 +218,7 @@ StationHello parse_station_hello(const std::string& text) {
       const std::string at = "rigs[" + std::to_string(i) + "].";
       if (!r.is_object()) throw std::invalid_argument(at + ": must be an object");
       try {
-        h.rigs.push_back({{"id", text_field(r, "id", 64)}, {"preset", text_field(r, "preset", 64)}});
+        h.rigs.push_back({{"id", rig_id_field(r)}, {"preset", text_field(r, "preset", 64)}});
       } catch (const std::invalid_argument& e) {
         throw std::invalid_argument(at + e.what());
       }

@@ -70,6 +70,7 @@ struct StationRunner::Impl {
   std::string stop_reason = "the rig station shut down";   // set before stopping
   std::atomic<bool> up{false};
   std::atomic<std::int64_t> down_since_us{0};   // steady clock, when the link went down
+  std::atomic<std::int64_t> heard_us{0};        // steady clock, the last frame from the server
 
   // The spool: written and read by the spool thread only (after the constructor).
   std::unique_ptr<sqlite::Database> db;
@@ -185,7 +186,7 @@ struct StationRunner::Impl {
         if (dirty) rigs_dirty = false;
         ending = spool_stop;
       }
-      try {
+      try {   // the new messages first: they are the data
         if (!batch.empty()) {
           sqlite::Transaction tx(*db);
           for (auto& m : batch) {
@@ -202,12 +203,6 @@ struct StationRunner::Impl {
           tx.commit();
           spooled += static_cast<std::int64_t>(batch.size());
         }
-        for (auto seq : acked) {
-          // the server has stored its run's end: the run is done here
-          db->run("DELETE FROM runs WHERE run IN (SELECT run FROM outbox WHERE seq = ? AND kind = 'ended')", seq);
-          if (db->run("DELETE FROM outbox WHERE seq = ?", seq) > 0) --spooled;
-          inflight.erase(seq);
-        }
       } catch (const std::exception& e) {
         // A spool that cannot be written (a full disk): say so; the messages stay in memory and
         // are tried again with the next batch.
@@ -221,11 +216,22 @@ struct StationRunner::Impl {
         std::this_thread::sleep_for(std::chrono::milliseconds(200));
         continue;
       }
+      for (auto seq : acked) {
+        try {
+          // the server has stored its run's end: the run is done here
+          db->run("DELETE FROM runs WHERE run IN (SELECT run FROM outbox WHERE seq = ? AND kind = 'ended')", seq);
+          if (db->run("DELETE FROM outbox WHERE seq = ?", seq) > 0) --spooled;
+        } catch (const std::exception& e) {
+          // kept: sent again after the next reconnect, which the server takes as done
+          log(std::string("an acknowledged message could not be deleted from the spool: ") + e.what());
+        }
+        inflight.erase(seq);
+      }
       if (again) {
         sent_through = 0;
         inflight.clear();
       }
-      if (link) {
+      if (link) try {
         if (dirty) link(rigs_message().dump());
         if (inflight.size() < o.window) {
           auto st = db->prepare("SELECT seq, body FROM outbox WHERE seq > ? ORDER BY seq LIMIT ?");
@@ -237,6 +243,8 @@ struct StationRunner::Impl {
             sent_through = seq;
           });
         }
+      } catch (const std::exception& e) {
+        log(std::string("sending to the lab server: ") + e.what());
       }
       if (ending) {
         std::lock_guard lock(spool_mutex);
@@ -297,6 +305,12 @@ struct StationRunner::Impl {
     }
     while (!stopping) {
       if (!r.device.configured()) {
+        std::optional<Rig::Start> waiting;
+        {
+          std::lock_guard lock(r.mutex);
+          waiting.swap(r.start);
+        }
+        if (waiting) refuse_start(r, waiting->run, "rig " + r.config.id + " is offline: " + r.device.state_reason());
         const std::string before = r.device.state_reason();
         if (const std::string why = r.device.configure(std::chrono::seconds(1)); why.empty()) {
           log("rig " + r.config.id + " online on " + r.config.device + " (firmware " + firmware_text(*r.device.hello()) + ")");
@@ -388,6 +402,7 @@ struct StationRunner::Impl {
     }
     long sent = 0;
     auto next_chunk = clock_type::now() + interval;
+    const std::int64_t started_us = now_us();
     while (outcome.empty()) {
       const long k = loop.samples_done();
       if (k >= loop.samples_total()) {
@@ -419,6 +434,21 @@ struct StationRunner::Impl {
         outcome = "stopped";
         reason = stop_reason;
         break;
+      }
+      if (up && o.server_silence_s > 0) {
+        // A link that is up but silent (a half-open TCP connection): the server pings every few
+        // seconds and acknowledges every chunk, so this long without a frame is a lost link.
+        const std::int64_t silent = now_us() - std::max(heard_us.load(), started_us);
+        if (silent > static_cast<std::int64_t>((o.server_silence_s + o.grace_s) * 1e6)) {
+          char buf[220];
+          std::snprintf(buf, sizeof buf,
+                        "nothing was heard from the lab server for more than %g s: the station ended the run and made "
+                        "the rig safe",
+                        o.server_silence_s + o.grace_s);
+          outcome = "stopped";
+          reason = buf;
+          break;
+        }
       }
       if (!up) {
         const std::int64_t down = now_us() - down_since_us.load();
@@ -557,6 +587,7 @@ void StationRunner::link_down() {
 
 std::string StationRunner::on_message(const std::string& text) {
   auto& m = *impl_;
+  m.heard_us = Impl::now_us();
   if (text.size() > kMaxStationMessageBytes) return "a message longer than 1 MiB";
   const json j = json::parse(text, nullptr, false);
   if (!j.is_object() || !j.contains("type") || !j["type"].is_string()) return "a message that is not a JSON object with a type";
@@ -588,6 +619,11 @@ std::string StationRunner::on_message(const std::string& text) {
                {"samples", 0}, {"metrics", nullptr}});
       return "";
     }
+    if (!r->device.configured()) {
+      m.spool({{"type", "ended"}, {"run", run}, {"outcome", "fault"},
+               {"reason", "rig " + r->config.id + " is offline: " + r->device.state_reason()}, {"samples", 0}, {"metrics", nullptr}});
+      return "";
+    }
     std::lock_guard lock(r->mutex);
     if (r->run != 0) {
       m.spool({{"type", "ended"}, {"run", run}, {"outcome", "fault"},
@@ -605,7 +641,19 @@ std::string StationRunner::on_message(const std::string& text) {
     if (Impl::Rig* r = m.running(run)) {
       std::lock_guard lock(r->mutex);
       if (!r->stop) r->stop = j.contains("reason") && j["reason"].is_string() ? config::excerpt(j["reason"].get<std::string>(), 400) : "stopped";
+      return "";
     }
+    bool known = false;
+    {
+      std::lock_guard lock(m.spool_mutex);
+      known = m.runs_seen.count(run) > 0;
+    }
+    // A run this station never started (its start was lost with a link): its session at the
+    // server waits for an end, which it gets. One that ran here has sent its own.
+    if (!known)
+      m.spool({{"type", "ended"}, {"run", run}, {"outcome", "fault"},
+               {"reason", "this rig station does not run run " + std::to_string(run) + " (its start never arrived)"},
+               {"samples", 0}, {"metrics", nullptr}});
     return "";
   }
   if (type == "change") {
@@ -629,6 +677,8 @@ std::string StationRunner::on_message(const std::string& text) {
 }
 
 std::int64_t StationRunner::spooled() const { return impl_->spooled.load(); }
+
+void StationRunner::heard() { impl_->heard_us = Impl::now_us(); }
 
 json StationRunner::rig_link(const std::string& rig) const {
   for (const auto& r : impl_->rigs) {

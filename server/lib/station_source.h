@@ -43,8 +43,8 @@ class StationSource final : public SampleSource {
            " cannot pause (the rig cannot hold the ball without its controller): stop it instead";
   }
   bool remote_start(std::int64_t run_id, const std::string& session_id, const nlohmann::json& document,
-                    std::weak_ptr<LabSession> session) override {
-    hub_.track(run_id, station_id_, std::move(session));
+                    std::int64_t samples_total, std::int64_t columns, std::weak_ptr<LabSession> session) override {
+    hub_.track(run_id, station_id_, std::move(session), samples_total, columns);
     return hub_.send(station_id_, station_start_text(run_id, session_id, station_rig_, document));
   }
   void remote_stop(std::int64_t run_id, const std::string& reason) override {

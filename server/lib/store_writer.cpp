@@ -50,6 +50,7 @@ void StoreWriter::give_up(Job& job, const std::string& error) {
   ++metrics_.store_errors;
   std::fprintf(stderr, "maglev-lab: storage error, given up after %d tries (run %lld): %s\n", job.attempts,
                static_cast<long long>(job.run_id), config::excerpt(error, 400).c_str());
+  if (job.on_failed) job.on_failed();
   if (job.kind != Job::Kind::chunk) return;
   {
     std::lock_guard lock(mutex_);
@@ -68,7 +69,7 @@ void StoreWriter::loop() {
   // Everything queued goes to the store in one transaction (Store::write_batch): a round of
   // flushes of 500 sessions is one commit, not a thousand.
   constexpr size_t kMaxBatch = 1024;
-  std::vector<Job> batch;
+  std::vector<Job> batch, skipped;
   std::vector<Store::WriteJob> calls;
   std::vector<std::string> errors;
   std::unique_lock lock(mutex_);
@@ -84,12 +85,16 @@ void StoreWriter::loop() {
       batch_bytes += static_cast<std::int64_t>(job.bytes);
       // Later chunks and progress of a run that lost a chunk would fail the continuity check:
       // they are dropped (the session has been ended as a fault); its changes and finish stay.
-      if ((job.kind == Job::Kind::chunk || job.kind == Job::Kind::progress) && broken_runs_.count(job.run_id))
+      if ((job.kind == Job::Kind::chunk || job.kind == Job::Kind::progress) && broken_runs_.count(job.run_id)) {
+        if (job.on_failed) skipped.push_back(std::move(job));
         continue;
+      }
       batch.push_back(std::move(job));
     }
     busy_ = true;
     lock.unlock();
+    for (auto& j : skipped) j.on_failed();
+    skipped.clear();
     calls.clear();
     for (auto& j : batch) calls.push_back(j.run);
     errors.assign(batch.size(), std::string());

@@ -131,6 +131,8 @@ class Link {
       req.set(beast::http::field::authorization, "Bearer " + token_);
       req.set(beast::http::field::user_agent, std::string("maglev-lab-rig-station/") + software_version());
     }));
+    // The server's pings say the link is alive (a silent one ends the station's run: StationRunner).
+    ws_.control_callback([this](websocket::frame_type, beast::string_view) { runner_.heard(); });
     ws_.async_handshake(response_, server_.host, server::kStationLinkPath, [&](beast::error_code ec) {
       if (ec) {
         std::string body = response_.body();

@@ -61,7 +61,8 @@ class RemoteSource final : public SampleSource {
   std::unique_ptr<control::Plant> take_plant() override { return std::move(plant_); }
   std::optional<std::pair<double, double>> command_range() const override { return std::pair{0.0, 0.8}; }
   std::string pause_refusal() const override { return "the station's rig cannot pause"; }
-  bool remote_start(std::int64_t run, const std::string&, const json& document, std::weak_ptr<LabSession>) override {
+  bool remote_start(std::int64_t run, const std::string&, const json& document, std::int64_t, std::int64_t,
+                    std::weak_ptr<LabSession>) override {
     down_.push({{"type", "start"}, {"run", run}, {"preset", document["plant"]["preset"]}});
     return down_.reachable;
   }

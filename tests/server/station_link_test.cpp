@@ -13,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include <csignal>
+#include <cstring>
 #include <fstream>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -227,4 +228,37 @@ TEST(StationHello, EveryFieldIsChecked) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("rigs[0].preset"), std::string::npos) << e.what();
   }
+}
+
+// What a station sends after its hello is parsed and bounded before anything reads it: deep
+// nesting, a chunk whose data is not count x columns values, an unknown outcome, a rig id a rig
+// file would refuse, and numbers out of range are refused naming the field.
+TEST(StationLink, AStationsMessagesAreParsedAndBounded) {
+  using maglev::server::parse_station_message;
+  using maglev::server::StationMessage;
+  const auto chunk = parse_station_message(
+      R"({"type":"chunk","seq":3,"run":1,"first":0,"count":1,"columns":2,"data":"AAAAAAAA8D8AAAAAAAAAQA=="})");
+  EXPECT_EQ(chunk.type, StationMessage::Type::chunk);
+  ASSERT_EQ(chunk.data.size(), 16u);
+  double v[2];
+  std::memcpy(v, chunk.data.data(), 16);
+  EXPECT_EQ(v[0], 1.0);
+  EXPECT_EQ(v[1], 2.0);
+  auto refused = [](const std::string& text, const std::string& names) {
+    try {
+      parse_station_message(text);
+      ADD_FAILURE() << "accepted: " << text.substr(0, 200);
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(names), std::string::npos) << e.what();
+    }
+  };
+  refused(std::string(100000, '[') + std::string(100000, ']'), "not JSON the server reads");
+  refused(R"({"type":"chunk","seq":3,"run":1,"first":0,"count":2,"columns":2,"data":"AAAAAAAA8D8AAAAAAAAAQA=="})", "data:");
+  refused(R"({"type":"chunk","seq":3,"run":1,"first":0,"count":1001,"columns":2,"data":""})", "count:");
+  refused(R"({"type":"ended","seq":3,"run":1,"outcome":"exploded","samples":0})", "outcome:");
+  refused(R"({"type":"ended","seq":3,"run":1,"outcome":"fault","samples":0,"metrics":{"x":"y"}})", "metrics.x");
+  refused(R"({"type":"started","seq":0,"run":1,"sample":0})", "seq:");
+  refused(R"({"type":"rigs","rigs":[{"id":"a b","preset":"cauca-lowcost","state":"online"}]})", "id:");
+  refused(R"({"type":"rigs","rigs":[{"id":"a","preset":"cauca-lowcost","state":"melting"}]})", "state:");
+  refused(R"({"type":"launch","seq":1,"run":1})", "type:");
 }

@@ -4,6 +4,7 @@
 // samples it had spooled when the station starts again. (Sessions on real rigs through a station:
 // tests/server/rig/station_session_test.cpp.)
 #include "maglev/server/station_runner.h"
+#include "maglev/rig/rig_config.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -168,4 +169,32 @@ TEST(StationSpool, ARunLiveWhenTheStationStoppedEndsAsAFaultWhenItStartsAgain) {
   third.link_up(t.sink());
   std::this_thread::sleep_for(std::chrono::milliseconds(400));
   EXPECT_TRUE(t.runs(0).empty());
+}
+
+// A start for a rig that is offline at the station, and a stop for a run the station never
+// started (its start lost with a link), come back at once as the run's end, a fault saying why:
+// the session at the server does not wait for ever.
+TEST(StationSpool, AStartOnAnOfflineRigAndAStopOfAnUnknownRunAreAnsweredWithTheirEnd) {
+  Dir d;
+  maglev::rig::RigConfig rig;
+  rig.id = "cauca-1";
+  rig.device = (d.path / "no-such-tty").string();
+  rig.preset = "cauca-lowcost";
+  StationRunner station({rig}, options_for(d.path / "spool.sqlite"));
+  Captured c;
+  station.link_up(c.sink());
+  EXPECT_TRUE(eventually([&] { return station.rigs_message()["rigs"][0]["state"] == "offline"; }));
+  EXPECT_EQ(station.on_message(json{{"type", "start"}, {"run", 3}, {"session", "s"}, {"rig", "cauca-1"}, {"document", json::object()}}.dump()), "");
+  EXPECT_EQ(station.on_message(json{{"type", "stop"}, {"run", 4}, {"reason", "stopped by user"}}.dump()), "");
+  const auto got = c.runs(2);
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(got[0]["run"], 3);
+  EXPECT_EQ(got[0]["outcome"], "fault");
+  EXPECT_NE(got[0]["reason"].get<std::string>().find("offline"), std::string::npos) << got[0].dump();
+  EXPECT_EQ(got[1]["run"], 4);
+  EXPECT_EQ(got[1]["outcome"], "fault");
+  EXPECT_NE(got[1]["reason"].get<std::string>().find("never arrived"), std::string::npos) << got[1].dump();
+  // the rigs message says why the rig is offline
+  const json rigs = station.rigs_message();
+  EXPECT_NE(rigs["rigs"][0]["reason"].get<std::string>().find("no-such-tty"), std::string::npos) << rigs.dump();
 }

@@ -493,3 +493,31 @@ TEST(StationSession, AStationWithASpoolCompletesItsRunAfterTheServerIsKilledAndR
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
 }
+
+// A short cut (shorter than the grace period): the station reconnects while its run still goes,
+// but the server has ended the live session for its viewers, so nobody could watch or stop the
+// run: the server tells the station to stop it, and the stored run says so.
+TEST(StationSession, ALinkBackWithinTheGraceFindsNoSessionAndTheRunIsStopped) {
+  StationLab lab;
+  maglev::rig::Emulator emu(emulator_options("cauca-1"));
+  emu.start();
+  Relay relay(lab.s.port(), 0.0);
+  StationProcess st(lab.dir, "room-1", lab.url(relay.port()), lab.add_station("room-1"), "cauca-1", emu.pty_path(), 5.0);
+  ASSERT_FALSE(wait_rig(lab.ana, "cauca-1@room-1", "online").is_null()) << st.log_text();
+  const json s = start_session(lab.ana, "cauca-1@room-1", 30.0);
+  ASSERT_TRUE(s.contains("run_id")) << s.dump();
+  Viewer v(lab.s.port(), s["id"], lab.ana.cookie);
+  std::thread reader([&] { v.read_all(60); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  relay.cut();
+  reader.join();   // the session ends for its viewers at once
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  relay.restore();   // back within the station's grace (5 s here): it reconnects after 1 s
+  const json run = wait_run_ended(lab.ana, s["run_id"], 30);
+  EXPECT_EQ(run["outcome"], "stopped") << run.dump() << st.log_text();
+  EXPECT_NE(run.value("reason", "").find("no live session"), std::string::npos) << run.dump();
+  EXPECT_LT(run["samples_done"].get<long>(), 5000) << "stopped when the link came back, not at the grace's end";
+  EXPECT_EQ(run["samples_done"], emu.stats().commands_received);
+  for (int i = 0; i < 200 && emu.sampling(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_FALSE(emu.sampling()) << "the rig is safe";
+}

@@ -46,8 +46,10 @@ class SampleSource {
   // A remote source: what the session asks of the station that runs its loop. Called with the
   // session's lock held: they queue and return.
   // remote_start returns false when the station cannot be reached now (the session then ends).
+  // samples_total and columns: the run's length and its trace's width (what an upload must fit).
   virtual bool remote_start(std::int64_t /*run_id*/, const std::string& /*session_id*/,
-                            const nlohmann::json& /*document*/, std::weak_ptr<LabSession> /*session*/) {
+                            const nlohmann::json& /*document*/, std::int64_t /*samples_total*/,
+                            std::int64_t /*columns*/, std::weak_ptr<LabSession> /*session*/) {
     return false;
   }
   virtual void remote_stop(std::int64_t /*run_id*/, const std::string& /*reason*/) {}

@@ -27,7 +27,7 @@ inline constexpr int kStationProtocol = 2;
 // does not split a path segment on it.
 inline constexpr char kStationRigSeparator = '@';
 // Bounds of what a station sends (a chunk's rows and columns, a text's bytes).
-inline constexpr long kMaxChunkSamples = 5000;
+inline constexpr long kMaxChunkSamples = 1000;   // 1000 x 64 columns in base64 fits in 1 MiB
 inline constexpr long kMaxChunkColumns = 64;
 inline constexpr std::size_t kMaxStationMessageBytes = 1 << 20;
 inline constexpr const char* kStationLinkPath = "/api/stations/link";

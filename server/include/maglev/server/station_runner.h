@@ -32,6 +32,9 @@ namespace maglev::server {
 struct StationRunnerOptions {
   std::filesystem::path spool = "maglev-station-spool.sqlite";
   double grace_s = 2.0;               // uplink down this long: the run ends and the rig goes safe
+  // The server's ping period: a link that is up but silent for this plus grace_s is taken as
+  // lost (a half-open connection). 0: never (a link in the same process).
+  double server_silence_s = 5.0;
   double chunk_interval_s = 0.05;     // a run's samples go up in chunks this often
   double sample_timeout_periods = 3;  // the driver's missing-sample timeout, in sample periods (at least 5 ms)
   int realtime_priority = 0;          // SCHED_FIFO priority of the rig threads (0: none)
@@ -61,6 +64,8 @@ class StationRunner {
   void link_down();
   // A message of the server. Returns "" or why it is refused (the caller ends the link).
   std::string on_message(const std::string& text);
+  // A frame from the server that is not a message (a ping): the link is alive.
+  void heard();
 
   // Messages in the spool not acknowledged yet.
   std::int64_t spooled() const;

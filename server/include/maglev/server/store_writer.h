@@ -38,6 +38,9 @@ class StoreWriter {
     // Called on the writer thread once the job's writes are committed (never for a job that
     // failed or was skipped): a rig station's upload is acknowledged here (station_hub.h).
     std::function<void()> on_stored;
+    // Called on the writer thread when the job was given up or skipped (a broken run's chunk):
+    // nothing of it is stored.
+    std::function<void()> on_failed;
     int attempts = 0;
   };
 
