@@ -332,11 +332,16 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
 
 // ---------------------------------------------------------------- the rig stations' rigs
 
-RigManager::Rig& RigManager::station_rig(std::int64_t station_id, const std::string& station, const std::string& rig,
+RigManager::Rig* RigManager::station_rig(std::int64_t station_id, const std::string& station, const std::string& rig,
                                          const std::string& preset) {
   const std::string id = station.empty() ? rig : rig + kStationRigSeparator + station;
-  for (auto& r : rigs_)
-    if (r->config.id == id) return *r;
+  std::size_t of_station = 0;
+  for (auto& r : rigs_) {
+    if (r->config.id == id) return r.get();
+    if (r->station_id == station_id) ++of_station;
+  }
+  // A station's rigs stay listed for good (offline once it no longer has them): at most 64.
+  if (of_station >= 64) return nullptr;
   rig::RigConfig c;
   c.id = id;
   c.preset = preset;
@@ -346,7 +351,7 @@ RigManager::Rig& RigManager::station_rig(std::int64_t station_id, const std::str
   r->station = station;
   r->local_id = rig;
   rigs_.push_back(std::move(r));
-  return *rigs_.back();
+  return rigs_.back().get();
 }
 
 void RigManager::station_connected(std::int64_t station_id, const std::string& name, const StationHello& hello,
@@ -359,17 +364,7 @@ void RigManager::station_connected(std::int64_t station_id, const std::string& n
   std::vector<Rig*> of_station;
   {
     std::lock_guard lock(rigs_mutex_);
-    std::size_t known = 0;
-    for (const auto& r : rigs_)
-      if (r->station_id == station_id) ++known;
-    for (const auto& rig : hello.rigs) {
-      const std::string id = name.empty() ? rig["id"].get<std::string>() : rig["id"].get<std::string>() + kStationRigSeparator + name;
-      bool exists = false;
-      for (const auto& r : rigs_) exists = exists || r->config.id == id;
-      if (!exists && known >= 64) break;   // at most 64 rigs a station, ever listed
-      if (!exists) ++known;
-      station_rig(station_id, name, rig["id"], rig["preset"]);
-    }
+    for (const auto& rig : hello.rigs) station_rig(station_id, name, rig["id"], rig["preset"]);
     for (auto& r : rigs_)
       if (r->station_id == station_id) of_station.push_back(r.get());
   }
@@ -400,19 +395,11 @@ std::string RigManager::station_message(std::int64_t station_id, std::uint64_t s
   {
     std::lock_guard lock(rigs_mutex_);
     std::set<std::string> named;
-    std::size_t known = 0;
-    for (const auto& r : rigs_)
-      if (r->station_id == station_id) ++known;
     for (const auto& rig : m.rigs) {
-      const std::string id = name.empty() ? rig["id"].get<std::string>() : rig["id"].get<std::string>() + kStationRigSeparator + name;
-      bool exists = false;
-      for (const auto& r : rigs_) exists = exists || r->config.id == id;
-      // A station's rigs are listed for good (offline when it no longer has them): at most 64.
-      if (!exists && known >= 64) return "a station has at most 64 rigs";
-      if (!exists) ++known;
-      Rig& r = station_rig(station_id, name, rig["id"], rig["preset"]);
-      named.insert(r.config.id);
-      updates.emplace_back(&r, rig);
+      Rig* r = station_rig(station_id, name, rig["id"], rig["preset"]);
+      if (!r) return "a rig station has at most 64 rigs";
+      named.insert(r->config.id);
+      updates.emplace_back(r, rig);
     }
     for (auto& r : rigs_)
       if (r->station_id == station_id && !named.count(r->config.id))

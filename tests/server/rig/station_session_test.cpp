@@ -304,6 +304,35 @@ struct StationLab {
   std::string url(unsigned short port) const { return "ws://127.0.0.1:" + std::to_string(port); }
 };
 
+// One station through a relay, its rig on an emulator, and a 30 s session on it with a viewer
+// that reads until the session ends for it.
+struct RelayedRun {
+  maglev::rig::Emulator emu{emulator_options("cauca-1")};
+  std::unique_ptr<Relay> relay;
+  std::unique_ptr<StationProcess> st;
+  json s;
+  std::unique_ptr<Viewer> v;
+  std::thread reader;
+  RelayedRun(StationLab& lab, double relay_delay_ms, double grace_s) {
+    emu.start();
+    relay = std::make_unique<Relay>(lab.s.port(), relay_delay_ms);
+    st = std::make_unique<StationProcess>(lab.dir, "room-1", lab.url(relay->port()), lab.add_station("room-1"), "cauca-1",
+                                          emu.pty_path(), grace_s);
+    if (wait_rig(lab.ana, "cauca-1@room-1", "online").is_null()) return;
+    s = start_session(lab.ana, "cauca-1@room-1", 30.0);
+    if (!s.contains("id")) return;
+    v = std::make_unique<Viewer>(lab.s.port(), s["id"], lab.ana.cookie);
+    reader = std::thread([this] { v->read_all(60); });
+  }
+  ~RelayedRun() {
+    if (reader.joinable()) {
+      relay->cut();
+      reader.join();
+    }
+  }
+  bool ok() const { return s.contains("run_id") && v; }
+};
+
 }  // namespace
 
 // Two stations, each with its rig on an emulator, one of them through a relay with 100 ms each
@@ -372,27 +401,24 @@ TEST(StationSession, TwoStationsRunSessionsAtOnceEverySampleStreamedAndStored) {
 // with the station's outcome and reason.
 TEST(StationSession, ALinkCutMidRunEndsItSafeAfterTheGraceAndTheSpoolCompletesTheRun) {
   StationLab lab;
-  maglev::rig::Emulator emu(emulator_options("cauca-1"));
-  emu.start();
-  Relay relay(lab.s.port(), 100.0);
-  StationProcess st(lab.dir, "room-1", lab.url(relay.port()), lab.add_station("room-1"), "cauca-1", emu.pty_path());
-  ASSERT_FALSE(wait_rig(lab.ana, "cauca-1@room-1", "online").is_null()) << st.log_text();
-  const json s = start_session(lab.ana, "cauca-1@room-1", 30.0);
-  ASSERT_TRUE(s.contains("run_id")) << s.dump();
-  Viewer v(lab.s.port(), s["id"], lab.ana.cookie);
-  std::thread reader([&] { v.read_all(60); });
+  RelayedRun t(lab, 100.0, 2.0);
+  ASSERT_TRUE(t.ok()) << t.s.dump() << t.st->log_text();
+  auto& emu = t.emu;
+  auto& relay = *t.relay;
+  auto& st = *t.st;
+  const json& s = t.s;
   // a second of the run, then a change of the setpoint that the station applies and reports
   std::this_thread::sleep_for(std::chrono::milliseconds(1000));
   auto c = lab.ana.post("/api/sessions/" + s["id"].get<std::string>() + "/changes",
                         json{{"reference", {{"type", "constant"}, {"value_m", 0.0055}}}});
-  ASSERT_EQ(c.status, 200) << c.body << lab.ana.get("/api/sessions/" + s["id"].get<std::string>()).body << st.log_text() << emu.status_line() << " starts " << emu.stats().starts;
+  ASSERT_EQ(c.status, 200) << c.body << st.log_text();
   EXPECT_EQ(c.js()["pending"], true);
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   ASSERT_TRUE(emu.sampling());
   const auto cut_at = clock_type::now();
   relay.cut();
   // the viewers are told: the session has ended here (the station's end comes with its upload)
-  reader.join();
+  t.reader.join();
   // the rig's output: still driven during the grace, zero once it is over
   double zero_after = -1;
   while (seconds_since(cut_at) < 6.0) {
@@ -499,18 +525,15 @@ TEST(StationSession, AStationWithASpoolCompletesItsRunAfterTheServerIsKilledAndR
 // run: the server tells the station to stop it, and the stored run says so.
 TEST(StationSession, ALinkBackWithinTheGraceFindsNoSessionAndTheRunIsStopped) {
   StationLab lab;
-  maglev::rig::Emulator emu(emulator_options("cauca-1"));
-  emu.start();
-  Relay relay(lab.s.port(), 0.0);
-  StationProcess st(lab.dir, "room-1", lab.url(relay.port()), lab.add_station("room-1"), "cauca-1", emu.pty_path(), 5.0);
-  ASSERT_FALSE(wait_rig(lab.ana, "cauca-1@room-1", "online").is_null()) << st.log_text();
-  const json s = start_session(lab.ana, "cauca-1@room-1", 30.0);
-  ASSERT_TRUE(s.contains("run_id")) << s.dump();
-  Viewer v(lab.s.port(), s["id"], lab.ana.cookie);
-  std::thread reader([&] { v.read_all(60); });
+  RelayedRun t(lab, 0.0, 5.0);
+  ASSERT_TRUE(t.ok()) << t.s.dump() << t.st->log_text();
+  auto& emu = t.emu;
+  auto& relay = *t.relay;
+  auto& st = *t.st;
+  const json& s = t.s;
   std::this_thread::sleep_for(std::chrono::milliseconds(1000));
   relay.cut();
-  reader.join();   // the session ends for its viewers at once
+  t.reader.join();   // the session ends for its viewers at once
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   relay.restore();   // back within the station's grace (5 s here): it reconnects after 1 s
   const json run = wait_run_ended(lab.ana, s["run_id"], 30);

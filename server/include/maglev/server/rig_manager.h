@@ -86,8 +86,9 @@ class RigManager {
  private:
   struct Rig;
   Rig& find(const std::string& id);
-  // The rig rig@station, made (offline) when it is new. With rigs_mutex_ held.
-  Rig& station_rig(std::int64_t station_id, const std::string& station, const std::string& rig, const std::string& preset);
+  // The rig rig@station, made (offline) when it is new; null when the station already has 64.
+  // With rigs_mutex_ held.
+  Rig* station_rig(std::int64_t station_id, const std::string& station, const std::string& rig, const std::string& preset);
   void housekeeping();   // the stations' rigs: ended sessions, slots run out (a thread)
   std::vector<Rig*> all_rigs() const;
   nlohmann::json describe_locked(const Rig& r, const User& viewer) const;
