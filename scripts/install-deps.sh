@@ -54,6 +54,7 @@ if [[ "${1:-build}" == "runtime" ]]; then
 fi
 if [[ "${1:-build}" == "test" ]]; then
   BUILD_PACKAGES+=(chromium)         # browser tests: playwright-core drives /usr/bin/chromium
+  BUILD_PACKAGES+=(openssl)          # the rig station's wss test makes its certificates with the openssl tool
   BUILD_PACKAGES+=(gcc-avr avr-libc binutils-avr clang-14 libclang-rt-14-dev)  # firmware_build (AVR), rig_decoder_fuzz (libFuzzer)
 fi
 

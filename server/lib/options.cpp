@@ -150,7 +150,7 @@ std::string upper(std::string s) {
 
 void check(const ServerOptions& o) {
   if (o.password_cost != "interactive" && o.password_cost != "moderate" && o.password_cost != "minimal")
-    throw OptionsError("option password_cost = '" + o.password_cost +
+    throw OptionsError("option password_cost = '" + config::excerpt(o.password_cost) +
                        "': must be interactive, moderate or minimal");
   try {
     TrustedProxies check_proxies(o.trusted_proxies);
@@ -165,7 +165,7 @@ void check(const ServerOptions& o) {
     const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == ' ' || c == '\'' || c == ':' || c == '/' ||
                     c == '.' || c == '*' || c == '-' || c == '_';
     if (!ok)
-      throw OptionsError("option frame_ancestors = '" + o.frame_ancestors +
+      throw OptionsError("option frame_ancestors = '" + config::excerpt(o.frame_ancestors) +
                          "': only CSP sources separated by spaces ('self', https://lms.example.edu)");
   }
   if (o.max_target_bytes > o.max_header_bytes)

@@ -46,7 +46,7 @@ namespace websocket = beast::websocket;
 using tcp = net::ip::tcp;
 
 constexpr const char* kUsage =
-    "usage: maglev-lab rig-station --server URL [--token-file PATH] [--rigs FILE] [--spool PATH]\n"
+    "usage: maglev-lab rig-station --server URL [--token-file PATH] [--rigs FILE] [--spool PATH] [--ca-file PEM]\n"
     "                              [--grace-s S] [--rig-realtime-priority N] [--once]\n"
     "  URL: ws://host:port or wss://host (the lab server, or its TLS proxy)\n"
     "  the token: from --token-file, else MAGLEV_STATION_TOKEN (maglev-lab stations add NAME made it)\n"
@@ -56,6 +56,8 @@ constexpr const char* kUsage =
     "  --grace-s: a run whose link to the server is down this long ends and its rig goes safe (2)\n"
     "  --sample-timeout-periods: no sample from the rig for this many periods ends a run (3)\n"
     "  --chunk-interval-s: how often a run's samples go up (0.05)\n"
+    "  --ca-file: the certificates that verify a wss:// server (default: the system's CAs), for a\n"
+    "             lab network whose proxy has a certificate of the department's own CA\n"
     "  --once: no reconnect\n";
 
 struct Server {
@@ -241,7 +243,8 @@ class Link {
   std::deque<std::string> out_;
 };
 
-Ended run_once(const Server& s, const std::string& token, const std::string& hello, server::StationRunner& runner) {
+Ended run_once(const Server& s, const std::string& token, const std::string& hello, server::StationRunner& runner,
+               const std::string& ca_file) {
   net::io_context io;
   if (!s.tls) {
     websocket::stream<beast::tcp_stream> ws(io);
@@ -249,7 +252,10 @@ Ended run_once(const Server& s, const std::string& token, const std::string& hel
     return link.run([](auto then) { then(beast::error_code{}); });
   }
   net::ssl::context ctx(net::ssl::context::tls_client);
-  ctx.set_default_verify_paths();
+  beast::error_code ca_error;
+  if (ca_file.empty()) ctx.set_default_verify_paths(ca_error);
+  else ctx.load_verify_file(ca_file, ca_error);
+  if (ca_error) return {true, false, "cannot read the CA certificates " + (ca_file.empty() ? std::string("of the system") : ca_file) + ": " + ca_error.message()};
   ctx.set_verify_mode(net::ssl::verify_peer);
   websocket::stream<beast::ssl_stream<beast::tcp_stream>> ws(io, ctx);
   if (SSL_ctrl(ws.next_layer().native_handle(), SSL_CTRL_SET_TLSEXT_HOSTNAME, TLSEXT_NAMETYPE_host_name,
@@ -266,7 +272,7 @@ Ended run_once(const Server& s, const std::string& token, const std::string& hel
 }  // namespace
 
 int rig_station(int argc, char** argv) {
-  std::string url, token_file, rigs_file;
+  std::string url, token_file, rigs_file, ca_file;
   server::StationRunnerOptions ro;
   bool once = false;
   for (int i = 2; i < argc; ++i) {
@@ -285,6 +291,8 @@ int rig_station(int argc, char** argv) {
         value(token_file);
       } else if (a == "--rigs") {
         value(rigs_file);
+      } else if (a == "--ca-file") {
+        value(ca_file);
       } else if (a == "--spool") {
         std::string v;
         value(v);
@@ -316,6 +324,9 @@ int rig_station(int argc, char** argv) {
     std::cerr << "maglev-lab rig-station: " << why << "\n" << kUsage;
     return 2;
   }
+  if (!server->tls && server->host != "127.0.0.1" && server->host != "localhost" && server->host != "::1")
+    std::cerr << "maglev-lab rig-station: warning: ws:// sends the station's token and its runs in clear; use wss:// "
+                 "(a TLS proxy in front of the server) beyond this machine\n";
   std::string token;
   if (!token_file.empty()) {
     std::ifstream in(token_file);
@@ -355,7 +366,7 @@ int rig_station(int argc, char** argv) {
   auto backoff = std::chrono::seconds(1);
   for (;;) {
     const auto started = std::chrono::steady_clock::now();
-    const Ended e = run_once(*server, token, hello_text, *runner);
+    const Ended e = run_once(*server, token, hello_text, *runner, ca_file);
     std::cerr << "maglev-lab rig-station: " << e.why << std::endl;
     if (e.refused) return 2;
     if (once) return 1;

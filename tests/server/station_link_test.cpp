@@ -12,6 +12,10 @@
 
 #include <gtest/gtest.h>
 
+#include <boost/asio/ssl.hpp>
+
+#include <array>
+
 #include <csignal>
 #include <cstring>
 #include <fstream>
@@ -90,6 +94,116 @@ struct RawLink {
     return out;
   }
 };
+
+// A TLS front for the test, as a department's proxy: TLS on a loopback port with the given
+// certificate, each connection joined to the lab server's plain port.
+class TlsFront {
+ public:
+  TlsFront(unsigned short target, const std::string& cert, const std::string& key)
+      : ctx_(net::ssl::context::tls_server), acceptor_(io_, tcp::endpoint(net::ip::make_address("127.0.0.1"), 0)), target_(target) {
+    ctx_.use_certificate_chain_file(cert);
+    ctx_.use_private_key_file(key, net::ssl::context::pem);
+    accept();
+    thread_ = std::thread([this] { io_.run(); });
+  }
+  ~TlsFront() {
+    io_.stop();
+    thread_.join();
+  }
+  unsigned short port() const { return acceptor_.local_endpoint().port(); }
+
+ private:
+  struct Conn : std::enable_shared_from_this<Conn> {
+    net::ssl::stream<tcp::socket> tls;
+    tcp::socket plain;
+    std::array<char, 16384> a{}, b{};
+    Conn(tcp::socket s, net::ssl::context& ctx) : tls(std::move(s), ctx), plain(tls.get_executor()) {}
+    void close() {
+      beast::error_code ec;
+      tls.lowest_layer().close(ec);
+      plain.close(ec);
+    }
+    void up() {   // station -> server
+      tls.async_read_some(net::buffer(a), [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+        if (ec) return self->close();
+        net::async_write(self->plain, net::buffer(self->a, n), [self](beast::error_code e, std::size_t) {
+          if (e) return self->close();
+          self->up();
+        });
+      });
+    }
+    void down() {   // server -> station
+      plain.async_read_some(net::buffer(b), [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+        if (ec) return self->close();
+        net::async_write(self->tls, net::buffer(self->b, n), [self](beast::error_code e, std::size_t) {
+          if (e) return self->close();
+          self->down();
+        });
+      });
+    }
+  };
+  void accept() {
+    acceptor_.async_accept([this](beast::error_code ec, tcp::socket s) {
+      if (ec) return;
+      auto c = std::make_shared<Conn>(std::move(s), ctx_);
+      c->tls.async_handshake(net::ssl::stream_base::server, [this, c](beast::error_code e) {
+        if (e) return c->close();   // the station refused our certificate
+        c->plain.async_connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), target_), [c](beast::error_code e2) {
+          if (e2) return c->close();
+          c->up();
+          c->down();
+        });
+      });
+      accept();
+    });
+  }
+  net::io_context io_;
+  net::ssl::context ctx_;
+  tcp::acceptor acceptor_;
+  unsigned short target_;
+  std::thread thread_;
+};
+
+// A station process with these arguments after `rig-station`, its output in `log`; killed with the
+// object.
+struct StationChild {
+  pid_t pid = -1;
+  StationChild(const std::vector<std::string>& args, const std::string& log) {
+    pid = fork();
+    if (pid == 0) {
+      FILE* f = std::fopen(log.c_str(), "w");
+      if (f) {
+        dup2(fileno(f), 1);
+        dup2(fileno(f), 2);
+      }
+      std::vector<char*> argv{const_cast<char*>(MAGLEV_LAB_BIN), const_cast<char*>("rig-station")};
+      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(MAGLEV_LAB_BIN, argv.data());
+      _exit(127);
+    }
+  }
+  // Its exit status once it has ended (within timeout_s), else -1.
+  int wait(double timeout_s) {
+    for (int i = 0; i < static_cast<int>(timeout_s * 100); ++i) {
+      int status = 0;
+      if (waitpid(pid, &status, WNOHANG) == pid) {
+        pid = -1;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return -1;
+  }
+  ~StationChild() {
+    if (pid > 0 && kill(pid, SIGKILL) == 0) waitpid(pid, nullptr, 0);
+  }
+};
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
 
 }  // namespace
 
@@ -261,4 +375,43 @@ TEST(StationLink, AStationsMessagesAreParsedAndBounded) {
   refused(R"({"type":"rigs","rigs":[{"id":"a b","preset":"cauca-lowcost","state":"online"}]})", "id:");
   refused(R"({"type":"rigs","rigs":[{"id":"a","preset":"cauca-lowcost","state":"melting"}]})", "state:");
   refused(R"({"type":"launch","seq":1,"run":1})", "type:");
+}
+
+// wss:// (issue 18 item 1: TLS in production): the station verifies the server's certificate
+// against --ca-file (a department's own CA; the system's CAs by default) and the host name, then
+// signs in as over ws://. A certificate of another CA is refused by the station before it sends
+// its token.
+TEST(StationLink, OverWssTheStationVerifiesTheServersCertificate) {
+  StationLab lab;
+  char tmpl[] = "/tmp/maglev-station-tls-XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  int status = 0;
+  const std::string out = run_command(
+      "(cd " + dir + " && openssl req -x509 -newkey rsa:2048 -nodes -keyout ca.key -out ca.pem -days 2 -subj '/CN=maglev test CA'" +
+          " && openssl req -x509 -newkey rsa:2048 -nodes -keyout other.key -out other.pem -days 2 -subj '/CN=another CA'" +
+          " && openssl req -newkey rsa:2048 -nodes -keyout server.key -out server.csr -subj '/CN=localhost'" +
+          " && printf 'subjectAltName=DNS:localhost\\n' > ext.cnf" +
+          " && openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out server.pem -days 2 -extfile ext.cnf)",
+      &status);
+  ASSERT_EQ(status, 0) << out;
+  { std::ofstream(dir + "/token") << lab.token << "\n"; }
+  TlsFront front(lab.s.port(), dir + "/server.pem", dir + "/server.key");
+  const std::string url = "wss://localhost:" + std::to_string(front.port());
+  {
+    // a certificate of another CA: refused by the station, which never signs in
+    StationChild wrong({"--server", url, "--token-file", dir + "/token", "--ca-file", dir + "/other.pem", "--spool",
+                        dir + "/spool-1.sqlite", "--once"},
+                       dir + "/wrong.log");
+    EXPECT_EQ(wrong.wait(20), 1) << read_file(dir + "/wrong.log");
+    EXPECT_NE(read_file(dir + "/wrong.log").find("certificate verify failed"), std::string::npos) << read_file(dir + "/wrong.log");
+    EXPECT_EQ(lab.station()["state"], "never_connected");
+  }
+  StationChild right({"--server", url, "--token-file", dir + "/token", "--ca-file", dir + "/ca.pem", "--spool",
+                      dir + "/spool-2.sqlite"},
+                     dir + "/right.log");
+  const json st = lab.until([](const json& j) { return j.is_object() && j["state"] == "online"; }, 20);
+  EXPECT_EQ(st["state"], "online") << st.dump() << read_file(dir + "/right.log");
+  EXPECT_EQ(st["protocol"], maglev::server::kStationProtocol);
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
 }
