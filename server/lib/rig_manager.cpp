@@ -126,8 +126,9 @@ void RigManager::shutdown() {
   if (stopping_.exchange(true)) return;
   if (housekeeping_.joinable()) housekeeping_.join();
   // Its own rigs' runs end stopped, the rigs go safe, and their ends are stored (the in-process
-  // link stays up until the runner has sent them); a rig station's runs are stopped by
-  // SessionManager::shutdown.
+  // link stays up until the runner has sent them). A rig station elsewhere sees its link go with
+  // the server's network and ends its runs after its grace period; it uploads them to the
+  // server when it is back.
   if (own_station_) own_station_->shutdown("server shut down");
   // Their ends are queued: stored before the hub goes (its acks reach the runner, which is
   // still here); later sends go nowhere.

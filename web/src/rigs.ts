@@ -7,7 +7,8 @@ import { api, ApiError } from './api';
 import { el } from './format';
 
 export interface Rig {
-  id: string;
+  id: string;                // rig@station for a rig station's rig (docs/rig-station.md)
+  station: string | null;    // its rig station, null for the server's own rigs
   preset: string;
   description: string;
   state: 'offline' | 'online' | 'busy' | 'out_of_service';

@@ -18,6 +18,7 @@ export function logEvent(log: HTMLOListElement, ev: StreamEvent, t: number) {
   const li = el('li', { class: `ev-${ev.event}` });
   const detail = ev.event === 'changed' ? esc(changeLabel(ev.change))
     : ev.event === 'stopped' ? esc(`${ev.outcome ?? ''} ${ev.reason ?? ''}`)
+      : ev.event === 'change_refused' ? esc(`the rig's station refused the change: ${ev.error ?? ''}`)
       : ev.event === 'contact' && ev.contact_events !== undefined ? `#${ev.contact_events}` : '';
   li.innerHTML = `<span class="t">${t.toFixed(3)} s</span> <b>${esc(ev.event)}</b> ${detail}`;
   log.prepend(li);

@@ -19,7 +19,7 @@ export interface Hello {
   frame_format: 'MLF1';
 }
 
-export type StreamEventKind = 'started' | 'paused' | 'resumed' | 'changed' | 'contact' | 'saturation' | 'stopped';
+export type StreamEventKind = 'started' | 'paused' | 'resumed' | 'changed' | 'change_refused' | 'contact' | 'saturation' | 'stopped';
 
 /** One event of a run, sent just before the frame that holds its sample. */
 export interface StreamEvent {
@@ -31,6 +31,8 @@ export interface StreamEvent {
   outcome?: SessionState;                       // stopped: completed, stopped, fault
   reason?: string;                              // stopped
   metrics?: Record<string, number | null>;      // stopped
+  change_seq?: number;                          // change_refused: the number its answer gave
+  error?: string;                               // change_refused: why the rig's station refused it
 }
 
 export interface EventsMessage { type: 'events'; events: StreamEvent[] }
