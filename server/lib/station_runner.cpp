@@ -82,7 +82,17 @@ struct StationRunner::Impl {
   std::atomic<std::int64_t> spooled{0};
   mutable std::mutex spool_mutex;   // the members below
   std::condition_variable spool_cv;
-  std::deque<json> pending;         // messages to spool, in order
+  // A message to spool; a chunk's rows go as raw bytes, encoded (base64) by the spool thread so
+  // that the rig's thread, which answers the rig's next sample, does not spend its time on it.
+  struct Pending {
+    json message;
+    std::vector<unsigned char> rows;
+  };
+  std::deque<Pending> pending;      // messages to spool, in order
+  // Past this many messages waiting for the spool's disk (a full or stalled disk), runs end: the
+  // station never holds more of a run than it can keep.
+  static constexpr std::size_t kMaxPending = 20000;
+  std::atomic<bool> behind{false};
   std::vector<std::int64_t> acks;
   Send send;                        // the link, while up
   bool resend = false;              // a new link: send every unacknowledged message again
@@ -153,9 +163,10 @@ struct StationRunner::Impl {
     }
   }
 
-  void spool(json message) {
+  void spool(json message, std::vector<unsigned char> rows = {}) {
     std::lock_guard lock(spool_mutex);
-    pending.push_back(std::move(message));
+    pending.push_back({std::move(message), std::move(rows)});
+    if (pending.size() > kMaxPending) behind = true;   // the runs end (their end is still queued)
     spool_cv.notify_all();
   }
 
@@ -168,7 +179,7 @@ struct StationRunner::Impl {
   void spool_loop() {
     name_this_thread("station-spool");
     for (;;) {
-      std::deque<json> batch;
+      std::deque<Pending> batch;
       std::vector<std::int64_t> acked;
       Send link;
       bool again = false, dirty = false, ending = false;
@@ -189,7 +200,12 @@ struct StationRunner::Impl {
       try {   // the new messages first: they are the data
         if (!batch.empty()) {
           sqlite::Transaction tx(*db);
-          for (auto& m : batch) {
+          for (auto& p : batch) {
+            json& m = p.message;
+            if (!p.rows.empty()) {
+              m["data"] = to_base64(p.rows);
+              p.rows.clear();
+            }
             m["seq"] = next_seq;
             const std::int64_t run = m.value("run", std::int64_t{0});
             const std::string kind = m.value("type", "");
@@ -202,17 +218,23 @@ struct StationRunner::Impl {
           }
           tx.commit();
           spooled += static_cast<std::int64_t>(batch.size());
+          {
+            std::lock_guard lock(spool_mutex);
+            if (pending.size() < kMaxPending / 2) behind = false;
+          }
         }
       } catch (const std::exception& e) {
         // A spool that cannot be written (a full disk): say so; the messages stay in memory and
         // are tried again with the next batch.
         log(std::string("the spool could not be written: ") + e.what());
-        std::lock_guard lock(spool_mutex);
-        for (auto it = batch.rbegin(); it != batch.rend(); ++it) {
-          it->erase("seq");
-          pending.push_front(std::move(*it));
+        {
+          std::lock_guard lock(spool_mutex);   // not held while waiting: the rig threads spool on
+          for (auto it = batch.rbegin(); it != batch.rend(); ++it) {
+            it->message.erase("seq");
+            pending.push_front(std::move(*it));
+          }
+          for (auto seq : acked) acks.push_back(seq);
         }
-        for (auto seq : acked) acks.push_back(seq);
         std::this_thread::sleep_for(std::chrono::milliseconds(200));
         continue;
       }
@@ -343,13 +365,8 @@ struct StationRunner::Impl {
   void spool_chunk(std::int64_t run, const control::Trace& trace, long from, long to) {
     while (from < to) {
       const long n = std::min(to - from, kChunkMax);
-      const TraceChunk c = trace_chunk(trace, from, n);
-      spool({{"type", "chunk"},
-             {"run", run},
-             {"first", from},
-             {"count", n},
-             {"columns", trace.columns()},
-             {"data", to_base64(c.data)}});
+      TraceChunk c = trace_chunk(trace, from, n);   // a copy of the rows: a few kB
+      spool({{"type", "chunk"}, {"run", run}, {"first", from}, {"count", n}, {"columns", trace.columns()}}, std::move(c.data));
       from += n;
     }
   }
@@ -430,6 +447,11 @@ struct StationRunner::Impl {
         }
       }
       if (!outcome.empty()) break;
+      if (behind) {
+        outcome = "fault";
+        reason = "the station's spool cannot keep up (its disk is full or stalled): the run ends and the rig goes safe";
+        break;
+      }
       if (stopping) {
         outcome = "stopped";
         reason = stop_reason;
@@ -477,7 +499,13 @@ struct StationRunner::Impl {
         reason = e.what();
       }
     }
-    // The end, however it came: the rig goes safe first, then the rest is spooled.
+    end_run(r, live, driver, run_id, sent, outcome, reason);
+  }
+
+  // The end of a run, however it came: the rig goes safe first, then the rest is spooled.
+  void end_run(Rig& r, LiveRun& live, const rig::RigPlant* driver, std::int64_t run_id, long sent, const std::string& outcome,
+               const std::string& reason) {
+    auto& loop = live.loop();
     json extra;
     if (driver) {
       const auto lat = driver->latency_summary();
