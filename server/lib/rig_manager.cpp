@@ -2,6 +2,7 @@
 #include "maglev/server/rig_manager.h"
 
 #include "maglev/config/json_text.h"
+#include "maglev/control/version.h"
 #include "maglev/server/station_store.h"
 #include "station_source.h"
 #include "thread_name.h"
@@ -41,6 +42,9 @@ struct RigManager::Rig {
   std::string station, local_id;
   bool station_up = false;
   std::string station_reason = "its rig station has not connected since the lab server started";
+  // Its station runs another maglev-lab than this server: the station would parse the
+  // experiment with other code, so the rig takes no session (why, or "").
+  std::string version_mismatch;
   json remote = json::object();
   bool in_service = true;
   RigQueue queue;
@@ -48,9 +52,10 @@ struct RigManager::Rig {
 
   Rig(rig::RigConfig c, double idle_s) : config(std::move(c)), queue(config.slot_s, idle_s) {}
   bool own() const { return station.empty(); }
-  bool online() const { return station_up && remote.value("state", "offline") != "offline"; }
+  bool online() const { return station_up && version_mismatch.empty() && remote.value("state", "offline") != "offline"; }
   std::string offline_reason() const {
     if (!station_up) return station_reason;
+    if (!version_mismatch.empty()) return version_mismatch;
     const std::string why = remote.value("reason", "");
     return why.empty() ? "offline at its rig station " + station : why;
   }
@@ -373,6 +378,11 @@ void RigManager::station_connected(std::int64_t station_id, const std::string& n
     std::lock_guard lock(r->mutex);
     r->station_up = true;
     r->remote = {{"state", "offline"}, {"reason", "waiting for its rig station's report"}};
+    r->version_mismatch = hello.software == software_version() || station_id == kOwnStation
+                              ? std::string()
+                              : "its rig station " + name + " runs maglev-lab " + hello.software + " and this server " +
+                                    software_version() + ": the station would read the experiment with other code; "
+                                    "update one of them";
   }
 }
 

@@ -415,3 +415,33 @@ TEST(StationLink, OverWssTheStationVerifiesTheServersCertificate) {
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
 }
+
+// The station parses the experiment again with its own code: a station of another software
+// version than the server's (same protocol) is online, but its rigs take no session, saying why
+// with both versions.
+TEST(StationLink, TheRigsOfAStationOfAnotherSoftwareVersionTakeNoSession) {
+  StationLab lab;
+  RawLink link(lab.s.port(), "Bearer " + lab.token);
+  ASSERT_FALSE(link.ec) << link.ec.message();
+  const json hello = {{"type", "hello"}, {"protocol", maglev::server::kStationProtocol}, {"software", "9.9.9"},
+                      {"rigs", {{{"id", "cauca-1"}, {"preset", "cauca-lowcost"}}}}};
+  const auto answer = json::parse(link.say(hello.dump()), nullptr, false);
+  ASSERT_EQ(answer.value("type", ""), "welcome") << answer.dump();
+  link.ws.write(net::buffer(json{{"type", "rigs"},
+                                 {"rigs", {{{"id", "cauca-1"}, {"preset", "cauca-lowcost"}, {"state", "online"}, {"reason", ""},
+                                            {"firmware", "1.0.0"}, {"sample_time_s", 0.001}, {"command_min", 0.0},
+                                            {"command_max", 1.0}}}}}
+                                .dump()));
+  json rig;
+  for (int i = 0; i < 100; ++i) {
+    const json all = lab.admin.get("/api/rigs").js();
+    for (const auto& r : all["rigs"])
+      if (r["id"] == "cauca-1@room-1") rig = r;
+    if (rig.is_object() && rig.value("reason", "").find("9.9.9") != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_TRUE(rig.is_object());
+  EXPECT_EQ(rig["state"], "offline") << rig.dump();
+  EXPECT_NE(rig["reason"].get<std::string>().find(maglev::software_version()), std::string::npos) << rig.dump();
+  EXPECT_NE(rig["reason"].get<std::string>().find("9.9.9"), std::string::npos) << rig.dump();
+}
