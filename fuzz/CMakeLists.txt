@@ -36,12 +36,14 @@ function(maglev_fuzzer name)
   set_tests_properties(${name} PROPERTIES TIMEOUT 300 ENVIRONMENT "${env}")
   add_test(NAME ${name}_finds_the_planted_bug
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/expect_planted_bug.sh ${CMAKE_CURRENT_BINARY_DIR}/${name}
-                   -max_total_time=300 -seed=1 -use_value_profile=1 -timeout=20 -rss_limit_mb=3072
+                   -max_total_time=600 -seed=1 -use_value_profile=1 -timeout=20 -rss_limit_mb=3072
                    -artifact_prefix=${planted}/ ${planted} ${seeds})
-  # It stops as soon as the bug is found (1-40 s on an idle machine); with -seed=1 the inputs are
-  # the same every run, so a loaded machine only takes longer to reach it: the cap is generous
-  # (rig_decoder_fuzz took over 120 s once beside two compilers).
-  set_tests_properties(${name}_finds_the_planted_bug PROPERTIES TIMEOUT 420 ENVIRONMENT "${env};MAGLEV_FUZZ_PLANT=1")
+  # It stops as soon as the bug is found (seconds, usually). -seed=1 does not make the search the
+  # same every run (libFuzzer's schedule also follows the clock), so the time to reach it varies:
+  # rig_decoder_fuzz, whose planted frame needs a valid CRC, once took over 300 s on a clean run
+  # and 2-94 s in five runs beside a seed one byte and a CRC away from it
+  # (hardware/fuzz/corpus/sample_seq_c0ffed.bin). The cap is generous.
+  set_tests_properties(${name}_finds_the_planted_bug PROPERTIES TIMEOUT 720 ENVIRONMENT "${env};MAGLEV_FUZZ_PLANT=1")
 endfunction()
 
 maglev_fuzzer(rig_decoder_fuzz SOURCES ${PROJECT_SOURCE_DIR}/hardware/fuzz/decoder_fuzz.c LIBS maglev_rig_protocol
