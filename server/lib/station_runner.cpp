@@ -617,7 +617,12 @@ std::string StationRunner::on_message(const std::string& text) {
   auto& m = *impl_;
   m.heard_us = Impl::now_us();
   if (text.size() > kMaxStationMessageBytes) return "a message longer than 1 MiB";
-  const json j = json::parse(text, nullptr, false);
+  json j;
+  try {
+    j = config::parse_json_text(text);   // the depth and UTF-8 limits of the server's own parsing
+  } catch (const config::JsonTextError& e) {
+    return std::string("a message that is not JSON the station reads: ") + config::excerpt(e.what(), 200);
+  }
   if (!j.is_object() || !j.contains("type") || !j["type"].is_string()) return "a message that is not a JSON object with a type";
   const std::string type = j["type"];
   auto id_of = [&](const char* key) -> std::int64_t {

@@ -8,6 +8,7 @@
 // what it produces, and sends it up whenever a link is up.
 #include "commands.h"
 
+#include "maglev/config/json_text.h"
 #include "maglev/control/version.h"
 #include "maglev/rig/rig_config.h"
 #include "maglev/server/station_link.h"
@@ -208,14 +209,20 @@ class Link {
         return end(ec == websocket::error::closed ? "the server closed the link" + (refusal_.empty() ? "" : ": " + refusal_)
                                                   : "the link was lost: " + ec.message());
       }
-      const auto j = nlohmann::json::parse(beast::buffers_to_string(buffer_.data()), nullptr, false);
+      const std::string text = beast::buffers_to_string(buffer_.data());
       buffer_.consume(buffer_.size());
+      nlohmann::json j;
+      try {
+        j = config::parse_json_text(text);   // bounded depth: the server's text is read like any other
+      } catch (const std::exception&) {
+        j = nullptr;   // the runner says why below
+      }
       // the server ends the link saying why: revoked (do not come back), or replaced by this
       // station's newer link
       if (j.is_object() && j.contains("type") && j["type"] == "refused" && j.contains("error") && j["error"].is_string()) {
         refusal_ = j["error"].get<std::string>();
         if (refusal_.find("revoked") != std::string::npos) ended_.refused = true;
-      } else if (const std::string why = runner_.on_message(j.is_discarded() ? std::string() : j.dump()); !why.empty()) {
+      } else if (const std::string why = runner_.on_message(text); !why.empty()) {
         return end("the server sent " + why);
       }
       read();

@@ -115,6 +115,8 @@ TEST(StationSpool, AMessageIsSentAgainOnEveryLinkUntilItIsAcknowledged) {
   EXPECT_TRUE(third.runs(0).empty()) << "an acknowledged message is gone";
   // what the server sends is checked
   EXPECT_NE(station.on_message("[1]"), "");
+  EXPECT_NE(station.on_message(std::string(100000, '[') + std::string(100000, ']')).find("not JSON the station reads"),
+            std::string::npos);
   EXPECT_NE(station.on_message(json{{"type", "ack"}}.dump()), "");
   EXPECT_NE(station.on_message(json{{"type", "launch"}, {"run", 1}}.dump()), "");
 }
