@@ -1,6 +1,8 @@
 // The client behind trusted reverse proxies (client_address.h).
 #include "maglev/server/client_address.h"
 
+#include "maglev/config/json_text.h"
+
 #include <boost/asio/ip/address_v6.hpp>
 
 #include <array>
@@ -85,7 +87,7 @@ TrustedProxies::TrustedProxies(std::string_view list) {
     ip::address net;
     boost::system::error_code ec;
     net = ip::make_address(std::string(item.substr(0, slash)), ec);
-    if (ec) throw std::invalid_argument("'" + std::string(item) + "' is not an IP address or CIDR block");
+    if (ec) throw std::invalid_argument("'" + config::excerpt(item) + "' is not an IP address or CIDR block");
     net = unmapped(net);
     unsigned prefix = net.is_v4() ? 32 : 128;
     if (slash != std::string_view::npos) {
@@ -98,7 +100,7 @@ TrustedProxies::TrustedProxies(std::string_view list) {
         used = 0;
       }
       if (used != bits.size() || bits.empty() || p < 0 || p > static_cast<int>(prefix))
-        throw std::invalid_argument("'" + std::string(item) + "': the prefix length must be 0.." + std::to_string(prefix));
+        throw std::invalid_argument("'" + config::excerpt(item) + "': the prefix length must be 0.." + std::to_string(prefix));
       prefix = static_cast<unsigned>(p);
     }
     blocks_.push_back({net, prefix});

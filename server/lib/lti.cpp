@@ -160,7 +160,7 @@ LtiLaunch check_launch_claims(const json& c, const LtiPlatform& platform, const 
     const json& rl = c.contains(lti_claim::resource_link) ? c[lti_claim::resource_link] : json();
     if (!rl.is_object() || !rl.contains("id") || !rl["id"].is_string() || rl["id"].get_ref<const std::string&>().empty())
       throw LtiError(std::string("the launch has no resource link id (claim ") + lti_claim::resource_link + ")");
-    l.resource_link_id = config::excerpt(rl["id"].get<std::string>(), kMaxId);
+    l.resource_link_id = config::excerpt(rl["id"].get<std::string>(), kMaxId - 3);
     l.resource_link_title = optional_string(rl, "title");
   } else {
     const json& dl = c.contains(lti_claim::deep_linking) ? c[lti_claim::deep_linking] : json();
@@ -175,7 +175,7 @@ LtiLaunch check_launch_claims(const json& c, const LtiPlatform& platform, const 
     const json& ctx = c[lti_claim::context];
     if (!ctx.is_object() || !ctx.contains("id") || !ctx["id"].is_string() || ctx["id"].get_ref<const std::string&>().empty())
       throw LtiError("the launch's context has no id");
-    l.context_id = config::excerpt(ctx["id"].get<std::string>(), kMaxId);
+    l.context_id = config::excerpt(ctx["id"].get<std::string>(), kMaxId - 3);
     l.context_title = optional_string(ctx, "title");
     l.context_label = optional_string(ctx, "label");
   }
