@@ -40,7 +40,7 @@ std::string required_string(const json& claims, const char* key, const std::stri
 
 std::string optional_string(const json& obj, const char* key, std::size_t max = kMaxText) {
   if (!obj.is_object() || !obj.contains(key) || !obj[key].is_string()) return "";
-  return config::excerpt(obj[key].get<std::string>(), max);
+  return config::excerpt(obj[key].get<std::string>(), max - 3);
 }
 
 std::int64_t required_time(const json& claims, const char* key) {
