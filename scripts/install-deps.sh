@@ -18,6 +18,7 @@ BUILD_PACKAGES=(
   libbenchmark-dev                   # benchmarks (bench/)
   libboost1.81-dev libboost-system1.81-dev   # Beast and Asio: the HTTP/WebSocket server
   libsqlite3-dev                     # runs, users and tokens (SQLite C API)
+  libpq-dev                          # libpq: the same store on PostgreSQL (docs/scale-out.md)
   libsodium-dev                      # argon2id password hashes, random tokens
   libssl-dev                         # OpenSSL: RS256 and RSA keys of LTI 1.3, HTTPS to the LMS
   ccache                             # ./lab: compiled objects shared between trees and clones
@@ -30,6 +31,7 @@ RUNTIME_PACKAGES=(
   libstdc++6 libgcc-s1               # the C++ runtime
   libsundials-arkode5                # from libsundials-dev
   libsqlite3-0                       # from libsqlite3-dev
+  libpq5                             # from libpq-dev
   libsodium23                        # from libsodium-dev
   libssl3                            # from libssl-dev
 )
@@ -56,6 +58,7 @@ if [[ "${1:-build}" == "test" ]]; then
   BUILD_PACKAGES+=(chromium)         # browser tests: playwright-core drives /usr/bin/chromium
   BUILD_PACKAGES+=(openssl)          # the rig station's wss test makes its certificates with the openssl tool
   BUILD_PACKAGES+=(gcc-avr avr-libc binutils-avr clang-14 libclang-rt-14-dev)  # firmware_build (AVR), rig_decoder_fuzz (libFuzzer)
+  BUILD_PACKAGES+=(postgresql-15)    # the store's tests on PostgreSQL: a throwaway cluster (tests/support/pg-cluster)
 fi
 
 missing=()

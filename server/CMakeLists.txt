@@ -2,6 +2,7 @@
 # and the maglev-lab command line that runs it.
 find_package(Boost 1.81 REQUIRED COMPONENTS system)
 find_package(SQLite3 REQUIRED)
+find_package(PostgreSQL REQUIRED)   # libpq: the PostgreSQL store (postgres.cpp)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 find_package(Threads REQUIRED)
@@ -12,7 +13,7 @@ add_library(maglev_server STATIC ${MAGLEV_SERVER_SOURCES})
 target_include_directories(maglev_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 target_link_libraries(maglev_server PUBLIC maglev_sim maglev_rig maglev_control_config maglev_grading nlohmann_json::nlohmann_json
-                      Boost::system Threads::Threads SQLite::SQLite3 PkgConfig::SODIUM OpenSSL::SSL OpenSSL::Crypto
+                      Boost::system Threads::Threads SQLite::SQLite3 PostgreSQL::PostgreSQL PkgConfig::SODIUM OpenSSL::SSL OpenSSL::Crypto
                       PRIVATE maglev_warnings)
 
 file(GLOB MAGLEV_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)

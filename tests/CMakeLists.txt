@@ -30,10 +30,21 @@ gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60)
 file(GLOB SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*.cpp)
 add_executable(server_tests ${SERVER_TEST_SOURCES})
 target_link_libraries(server_tests PRIVATE maglev_server maglev_test_paths GTest::gtest_main maglev_warnings)
-# White-box tests of the store (store_test.cpp, sqlite_helper_test.cpp) read the server's private headers.
+# White-box tests of the store (store_test.cpp, sql_helper_test.cpp) read the server's private headers.
 target_include_directories(server_tests PRIVATE ${PROJECT_SOURCE_DIR}/server/lib)
 add_dependencies(server_tests maglev-lab)
-gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")
+# The store's tests run on SQLite and on PostgreSQL: a throwaway PostgreSQL cluster (Debian's
+# postgresql-15 on a loopback port, tests/support/pg-cluster) is the CTest fixture "postgresql",
+# started before the first test that needs it and stopped after the last; each test makes its
+# own database on it (tests/support/postgresql.h).
+set(MAGLEV_PG_STATE ${CMAKE_CURRENT_BINARY_DIR}/postgresql.state)
+add_test(NAME postgresql_cluster_start COMMAND ${PROJECT_SOURCE_DIR}/tests/support/pg-cluster start ${MAGLEV_PG_STATE})
+set_tests_properties(postgresql_cluster_start PROPERTIES FIXTURES_SETUP postgresql TIMEOUT 120)
+add_test(NAME postgresql_cluster_stop COMMAND ${PROJECT_SOURCE_DIR}/tests/support/pg-cluster stop ${MAGLEV_PG_STATE})
+set_tests_properties(postgresql_cluster_stop PROPERTIES FIXTURES_CLEANUP postgresql TIMEOUT 120)
+gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES PROPERTIES ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations"
+                     ENVIRONMENT_MODIFICATION "MAGLEV_TEST_POSTGRESQL_STATE=set:${MAGLEV_PG_STATE}"
+                     FIXTURES_REQUIRED postgresql)
 
 # Sessions on a physical rig over maglev-rig-emulator's pseudo-terminals. Serial: a server whose
 # rig's pty went away (a test kills the emulator) retries its path every second, and the kernel

@@ -84,7 +84,7 @@ const std::vector<Field>& fields() {
   static const std::vector<Field> table = {
       STR_FIELD(address, "address to listen on"),
       INT_FIELD(port, 0, 65535, "TCP port (0: any free port, printed at start)"),
-      STR_FIELD(database, "SQLite database file (created with its folder when absent)"),
+      STR_FIELD(database, "SQLite database file (created with its folder when absent), or a PostgreSQL database postgresql://user[:password]@host[:port]/db (docs/scale-out.md)"),
       STR_FIELD(web_root, "folder of the built front end served at / (web/dist)"),
       STR_FIELD(migrations, "folder of the numbered SQL migrations applied at start"),
       INT_FIELD(threads, 1, 64, "network threads (HTTP and WebSocket)"),

@@ -681,9 +681,11 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
       log("file descriptor limit " + std::to_string(rl.rlim_cur) + " is below max_connections + 256 (" +
           std::to_string(wanted) + "): raise it (ulimit -n) or lower max_connections");
   }
-  const std::filesystem::path db(options.database);
-  if (options.database != ":memory:" && db.has_parent_path()) std::filesystem::create_directories(db.parent_path());
-  m.store = open_sqlite_store(db, options.migrations);
+  if (!is_postgresql_url(options.database)) {
+    const std::filesystem::path db(options.database);
+    if (options.database != ":memory:" && db.has_parent_path()) std::filesystem::create_directories(db.parent_path());
+  }
+  m.store = open_store(options.database, options.migrations);
   const auto now = unix_ms();
   if (int n = m.store->abort_running_runs("the server stopped while the run was live", now); n > 0)
     log("marked " + std::to_string(n) + " run(s) left running by an earlier stop as aborted");

@@ -1,7 +1,6 @@
-// The RAII wrappers of sqlite.h: Statement, Database, Savepoint and Transaction.
+// The SQLite engine of sql.h (sqlite.h): its Cursor over sqlite3_stmt and its Database.
 #include "sqlite.h"
 
-#include <algorithm>
 #include <limits>
 
 namespace maglev::server::sqlite {
@@ -10,135 +9,101 @@ namespace {
 const sqlite3_destructor_type transient =
     reinterpret_cast<sqlite3_destructor_type>(static_cast<std::intptr_t>(-1));  // SQLITE_TRANSIENT
 
-std::string shorten(std::string_view sql) {
-  std::string s(sql.substr(0, 80));
-  std::replace(s.begin(), s.end(), '\n', ' ');
-  if (sql.size() > 80) s += "...";
-  return s;
+sql::Failure failure_of(int code) {
+  switch (code) {
+    case SQLITE_CONSTRAINT_UNIQUE:
+    case SQLITE_CONSTRAINT_PRIMARYKEY: return sql::Failure::unique;
+    case SQLITE_CONSTRAINT_FOREIGNKEY: return sql::Failure::foreign_key;
+    case SQLITE_CONSTRAINT_CHECK: return sql::Failure::check;
+    case SQLITE_CONSTRAINT_NOTNULL: return sql::Failure::not_null;
+    default: break;
+  }
+  switch (code & 0xff) {
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED: return sql::Failure::busy;
+    case SQLITE_FULL: return sql::Failure::full;
+    default: return sql::Failure::other;
+  }
 }
+
+class SqliteCursor final : public sql::Cursor {
+ public:
+  SqliteCursor(sqlite3* db, std::string_view sql, bool persistent) : db_(db) {
+    if (sql.size() > static_cast<std::size_t>(std::numeric_limits<int>::max()))
+      throw StoreError("SQL text too long");
+    const unsigned flags = persistent ? SQLITE_PREPARE_PERSISTENT : 0u;
+    if (sqlite3_prepare_v3(db, sql.data(), static_cast<int>(sql.size()), flags, &stmt_, nullptr) != SQLITE_OK)
+      fail(db, "preparing [" + sql::shorten(sql) + "]");
+    if (stmt_ == nullptr) throw StoreError("preparing [" + sql::shorten(sql) + "]: no statement in the text");
+  }
+  ~SqliteCursor() override { sqlite3_finalize(stmt_); }
+  SqliteCursor(const SqliteCursor&) = delete;
+  SqliteCursor& operator=(const SqliteCursor&) = delete;
+
+  void bind_int64(int index, std::int64_t value) override {
+    if (sqlite3_bind_int64(stmt_, index, value) != SQLITE_OK) fail_here("binding an integer");
+  }
+  void bind_double(int index, double value) override {
+    if (sqlite3_bind_double(stmt_, index, value) != SQLITE_OK) fail_here("binding a real");
+  }
+  void bind_text(int index, std::string_view text) override {
+    // A null pointer would bind NULL; an empty text must stay an empty text.
+    const char* data = text.data() != nullptr ? text.data() : "";
+    if (sqlite3_bind_text64(stmt_, index, data, static_cast<sqlite3_uint64>(text.size()), transient, SQLITE_UTF8) !=
+        SQLITE_OK)
+      fail_here("binding a text");
+  }
+  void bind_blob(int index, Blob data) override {
+    const int rc = data.empty() ? sqlite3_bind_zeroblob(stmt_, index, 0)
+                                : sqlite3_bind_blob64(stmt_, index, data.data(),
+                                                      static_cast<sqlite3_uint64>(data.size()), transient);
+    if (rc != SQLITE_OK) fail_here("binding a blob");
+  }
+  void bind_null(int index) override {
+    if (sqlite3_bind_null(stmt_, index) != SQLITE_OK) fail_here("binding NULL");
+  }
+  bool step() override {
+    const int rc = sqlite3_step(stmt_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    fail_here("executing");
+  }
+  void reset() noexcept override {
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+  }
+  bool is_null(int column) const override { return sqlite3_column_type(stmt_, column) == SQLITE_NULL; }
+  std::int64_t int64(int column) const override { return sqlite3_column_int64(stmt_, column); }
+  double real(int column) const override { return sqlite3_column_double(stmt_, column); }
+  std::string text(int column) const override {
+    const auto* p = sqlite3_column_text(stmt_, column);
+    const int n = sqlite3_column_bytes(stmt_, column);
+    if (p == nullptr) return {};
+    return std::string(reinterpret_cast<const char*>(p), static_cast<std::size_t>(n));
+  }
+  Blob blob(int column) const override {
+    const void* p = sqlite3_column_blob(stmt_, column);
+    const int n = sqlite3_column_bytes(stmt_, column);
+    if (p == nullptr || n <= 0) return {};
+    return {static_cast<const unsigned char*>(p), static_cast<std::size_t>(n)};
+  }
+  std::string sql() const override { return sqlite3_sql(stmt_); }
+
+ private:
+  [[noreturn]] void fail_here(std::string_view what) const {
+    fail(db_, std::string(what) + " [" + sql::shorten(sqlite3_sql(stmt_)) + "]");
+  }
+  sqlite3* db_ = nullptr;
+  sqlite3_stmt* stmt_ = nullptr;
+};
 
 }  // namespace
 
 void fail(sqlite3* db, std::string_view what) {
   const char* message = db != nullptr ? sqlite3_errmsg(db) : "out of memory";
   const int code = db != nullptr ? sqlite3_extended_errcode(db) : SQLITE_NOMEM;
-  throw Error(std::string(what) + ": " + message, code);
+  throw Error(std::string(what) + ": " + message, failure_of(code), code);
 }
-
-// -- Statement --------------------------------------------------------------------------------
-
-Statement::Statement(sqlite3* db, std::string_view sql, bool persistent) : db_(db) {
-  if (sql.size() > static_cast<std::size_t>(std::numeric_limits<int>::max()))
-    throw StoreError("SQL text too long");
-  const unsigned flags = persistent ? SQLITE_PREPARE_PERSISTENT : 0u;
-  if (sqlite3_prepare_v3(db, sql.data(), static_cast<int>(sql.size()), flags, &stmt_, nullptr) !=
-      SQLITE_OK) {
-    fail(db, "preparing [" + shorten(sql) + "]");
-  }
-  if (stmt_ == nullptr) throw StoreError("preparing [" + shorten(sql) + "]: no statement in the text");
-}
-
-Statement::~Statement() { sqlite3_finalize(stmt_); }
-
-Statement::Statement(Statement&& other) noexcept
-    : db_(std::exchange(other.db_, nullptr)), stmt_(std::exchange(other.stmt_, nullptr)) {}
-
-Statement& Statement::operator=(Statement&& other) noexcept {
-  if (this != &other) {
-    sqlite3_finalize(stmt_);
-    db_ = std::exchange(other.db_, nullptr);
-    stmt_ = std::exchange(other.stmt_, nullptr);
-  }
-  return *this;
-}
-
-void Statement::fail_here(std::string_view what) const {
-  fail(db_, std::string(what) + " [" + shorten(sqlite3_sql(stmt_)) + "]");
-}
-
-void Statement::fail_no_row() const {
-  throw StoreError("no row from [" + shorten(sqlite3_sql(stmt_)) + "]");
-}
-
-Statement& Statement::bind(int index, std::int64_t value) {
-  if (sqlite3_bind_int64(stmt_, index, value) != SQLITE_OK) fail_here("binding an integer");
-  return *this;
-}
-
-Statement& Statement::bind(int index, double value) {
-  if (sqlite3_bind_double(stmt_, index, value) != SQLITE_OK) fail_here("binding a real");
-  return *this;
-}
-
-Statement& Statement::bind(int index, std::string_view text) {
-  // A null pointer would bind NULL; an empty text must stay an empty text.
-  const char* data = text.data() != nullptr ? text.data() : "";
-  if (sqlite3_bind_text64(stmt_, index, data, static_cast<sqlite3_uint64>(text.size()), transient,
-                          SQLITE_UTF8) != SQLITE_OK) {
-    fail_here("binding a text");
-  }
-  return *this;
-}
-
-Statement& Statement::bind(int index, Blob data) {
-  const int rc = data.empty()
-                     ? sqlite3_bind_zeroblob(stmt_, index, 0)
-                     : sqlite3_bind_blob64(stmt_, index, data.data(),
-                                           static_cast<sqlite3_uint64>(data.size()), transient);
-  if (rc != SQLITE_OK) fail_here("binding a blob");
-  return *this;
-}
-
-Statement& Statement::bind_null(int index) {
-  if (sqlite3_bind_null(stmt_, index) != SQLITE_OK) fail_here("binding NULL");
-  return *this;
-}
-
-bool Statement::step() {
-  const int rc = sqlite3_step(stmt_);
-  if (rc == SQLITE_ROW) return true;
-  if (rc == SQLITE_DONE) return false;
-  fail_here("executing");
-}
-
-void Statement::run() {
-  while (step()) {
-  }
-}
-
-void Statement::reset() noexcept {
-  sqlite3_reset(stmt_);
-  sqlite3_clear_bindings(stmt_);
-}
-
-bool Statement::is_null(int column) const { return sqlite3_column_type(stmt_, column) == SQLITE_NULL; }
-
-std::int64_t Statement::int64(int column) const { return sqlite3_column_int64(stmt_, column); }
-
-double Statement::real(int column) const { return sqlite3_column_double(stmt_, column); }
-
-std::string Statement::text(int column) const {
-  const auto* p = sqlite3_column_text(stmt_, column);
-  const int n = sqlite3_column_bytes(stmt_, column);
-  if (p == nullptr) return {};
-  return std::string(reinterpret_cast<const char*>(p), static_cast<std::size_t>(n));
-}
-
-std::optional<std::int64_t> Statement::optional_int64(int column) const {
-  if (is_null(column)) return std::nullopt;
-  return int64(column);
-}
-
-Blob Statement::blob(int column) const {
-  const void* p = sqlite3_column_blob(stmt_, column);
-  const int n = sqlite3_column_bytes(stmt_, column);
-  if (p == nullptr || n <= 0) return {};
-  return {static_cast<const unsigned char*>(p), static_cast<std::size_t>(n)};
-}
-
-std::string Statement::sql() const { return sqlite3_sql(stmt_); }
-
-// -- Database ---------------------------------------------------------------------------------
 
 Database::Database(const std::string& path, int flags) : path_(path) {
   const int rc = sqlite3_open_v2(path.c_str(), &db_, flags, nullptr);
@@ -152,21 +117,37 @@ Database::Database(const std::string& path, int flags) : path_(path) {
 }
 
 Database::~Database() {
-  cache_.clear();  // finalize every cached statement before closing
+  clear_cache();  // finalize every cached statement before closing
   sqlite3_close_v2(db_);
+}
+
+std::unique_ptr<sql::Cursor> Database::open_cursor(std::string_view sql, bool persistent) {
+  return std::make_unique<SqliteCursor>(db_, sql, persistent);
+}
+
+std::int64_t Database::inserted_id(Statement& s) {
+  s.run();
+  return last_insert_rowid();
 }
 
 void Database::exec(const std::string& sql, std::string_view what) {
   if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, nullptr) != SQLITE_OK) fail(db_, what);
 }
 
-Statement Database::prepare(std::string_view sql) { return Statement(db_, sql); }
+void Database::exec_quietly(const std::string& sql) noexcept { sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, nullptr); }
 
-StatementLease Database::cached(std::string_view sql) {
-  auto it = cache_.find(std::string(sql));
-  if (it == cache_.end())
-    it = cache_.emplace(std::string(sql), std::make_unique<Statement>(db_, sql, true)).first;
-  return StatementLease(*it->second);
+void Database::begin(sql::TransactionKind kind) {
+  cached(kind == sql::TransactionKind::immediate ? "BEGIN IMMEDIATE" : "BEGIN DEFERRED")->run();
+}
+
+int Database::schema_version() {
+  const auto version = one<std::int64_t>("PRAGMA user_version");
+  if (!version) throw StoreError("PRAGMA user_version returned nothing");
+  return static_cast<int>(*version);
+}
+
+void Database::set_schema_version(int version) {
+  exec("PRAGMA user_version = " + std::to_string(version), "setting PRAGMA user_version");
 }
 
 std::int64_t Database::last_insert_rowid() const { return sqlite3_last_insert_rowid(db_); }
@@ -176,46 +157,5 @@ int Database::changes() const { return sqlite3_changes(db_); }
 int Database::extended_errcode() const { return sqlite3_extended_errcode(db_); }
 
 bool Database::in_transaction() const { return sqlite3_get_autocommit(db_) == 0; }
-
-// -- Savepoint and Transaction ----------------------------------------------------------------
-
-Savepoint::Savepoint(Database& db, const std::string& name)
-    : db_(db), release_("RELEASE " + name), rollback_to_("ROLLBACK TO " + name) {
-  db_.cached("SAVEPOINT " + name)->run();
-  open_ = true;
-}
-
-void Savepoint::release() {
-  db_.cached(release_)->run();
-  open_ = false;
-}
-
-void Savepoint::rollback() noexcept {
-  if (!open_) return;
-  open_ = false;
-  // An error may already have rolled the whole transaction back (SQLITE_FULL, SQLITE_IOERR, ...).
-  if (!db_.in_transaction()) return;
-  sqlite3_exec(db_.get(), rollback_to_.c_str(), nullptr, nullptr, nullptr);
-  sqlite3_exec(db_.get(), release_.c_str(), nullptr, nullptr, nullptr);
-}
-
-Transaction::Transaction(Database& db, Kind kind) : db_(db) {
-  if (db_.in_transaction()) nested_.emplace(db_, "nested");
-  else db_.cached(kind == Kind::immediate ? "BEGIN IMMEDIATE" : "BEGIN DEFERRED")->run();
-  open_ = true;
-}
-
-Transaction::~Transaction() {
-  if (nested_) return;  // the savepoint rolls itself back unless released
-  // An error may already have rolled the transaction back (SQLITE_FULL, SQLITE_IOERR, ...).
-  if (!open_ || !db_.in_transaction()) return;
-  sqlite3_exec(db_.get(), "ROLLBACK", nullptr, nullptr, nullptr);
-}
-
-void Transaction::commit() {
-  if (nested_) nested_->release();
-  else db_.cached("COMMIT")->run();
-  open_ = false;
-}
 
 }  // namespace maglev::server::sqlite

@@ -1,437 +1,59 @@
-// Thin RAII wrappers over the SQLite C API for the SQLite store (internal to maglev_server), and
-// the query helper the store methods are written with:
-//   Database     one connection, with a cache of prepared statements, and the query helper:
-//                db.run(sql, args...) -> changes, db.insert(sql, args...) -> rowid,
-//                db.row<Ts...>(sql, args...), db.one<Ts...>(sql, args...) (optional),
-//                db.first(sql, args..., read), db.all(sql, args..., read),
-//                db.each(sql, args..., f), db.exists(sql, args...)
-//   Statement    one prepared statement: bind by position, step, read columns (also the row the
-//                helper's callbacks read: sqlite::Row)
-//   Transaction  BEGIN ... COMMIT, rolled back when left by an exception; a savepoint inside a
-//                transaction already open
-//   Savepoint    SAVEPOINT name ... RELEASE name, rolled back to when left unreleased
-//   Connection   a Database with the mutex that guards it: lock() is the way to the Database
-// Every failure of an SQLite call throws sqlite::Error (a StoreError) naming what failed, with
-// sqlite3_errmsg and the extended result code. Not thread-safe by themselves: the store reaches
-// each Database under its Connection's mutex.
+// The SQLite engine of the query layer (sql.h), internal to maglev_server: sqlite::Database is
+// one connection (sqlite3_open_v2) with its Cursors over sqlite3_stmt. The store's SQLite
+// specifics (WAL, pragmas, the online backup) are in sql_store.cpp; the rig station's spool
+// (station_runner.cpp) uses it directly.
 #pragma once
 
-#include "maglev/server/store.h"
+#include "sql.h"
 
 #include <sqlite3.h>
 
-#include <concepts>
-#include <cstddef>
 #include <cstdint>
-#include <functional>
-#include <memory>
-#include <mutex>
-#include <optional>
-#include <span>
 #include <string>
 #include <string_view>
-#include <tuple>
-#include <type_traits>
-#include <unordered_map>
-#include <utility>
-#include <variant>
-#include <vector>
 
 namespace maglev::server::sqlite {
 
-// A failed SQLite call: StoreError("<what>: <sqlite3_errmsg>") with the connection's extended
-// result code at the time (SQLITE_CONSTRAINT_UNIQUE, SQLITE_FULL, ...).
-class Error : public StoreError {
- public:
-  Error(const std::string& message, int code) : StoreError(message), code_(code) {}
-  int code() const noexcept { return code_; }
+using sql::Blob;
+using sql::Error;
+using sql::Row;
+using sql::Savepoint;
+using sql::spread;
+using sql::Statement;
+using sql::Transaction;
 
- private:
-  int code_;
-};
-
-// Throws Error("<what>: <sqlite3_errmsg(db)>", sqlite3_extended_errcode(db)).
+// Throws Error("<what>: <sqlite3_errmsg(db)>", its Failure, sqlite3_extended_errcode(db)).
 [[noreturn]] void fail(sqlite3* db, std::string_view what);
 
-// A blob parameter (an empty one binds a zero-length blob, not NULL).
-using Blob = std::span<const unsigned char>;
-
-// A list of parameters known at run time, bound at consecutive positions among the others:
-// s.bind_all(a, spread(values), b) binds a to ?1, values to ?2.. and b after them.
-template <class Range>
-struct Spread {
-  const Range& values;
-};
-template <class Range>
-Spread<Range> spread(const Range& values) {
-  return Spread<Range>{values};
-}
-
-class Statement;
-using Row = Statement;  // what the helper's callbacks read: the statement on its current row
-
-namespace detail {
-template <class T>
-struct is_optional : std::false_type {};
-template <class T>
-struct is_optional<std::optional<T>> : std::true_type {};
-template <class T>
-inline constexpr bool always_false = false;
-// One column's type for one column, a tuple for several.
-template <class... Ts>
-struct columns_of {
-  using type = std::tuple<Ts...>;
-};
-template <class T>
-struct columns_of<T> {
-  using type = T;
-};
-template <class F>
-using read_result = std::decay_t<std::invoke_result_t<F&, const Row&>>;
-}  // namespace detail
-
-template <class... Ts>
-using Columns = typename detail::columns_of<Ts...>::type;
-
-class Statement {
- public:
-  // `persistent`: kept for long (a cached statement; SQLITE_PREPARE_PERSISTENT).
-  Statement(sqlite3* db, std::string_view sql, bool persistent = false);
-  ~Statement();
-  Statement(const Statement&) = delete;
-  Statement& operator=(const Statement&) = delete;
-  Statement(Statement&& other) noexcept;
-  Statement& operator=(Statement&& other) noexcept;
-
-  // -- binding: parameters are numbered from 1, as in sqlite3_bind_* ---------------------------
-  Statement& bind(int index, std::int64_t value);
-  Statement& bind(int index, int value) { return bind(index, static_cast<std::int64_t>(value)); }
-  Statement& bind(int index, double value);
-  Statement& bind(int index, std::string_view text);  // copied (SQLITE_TRANSIENT)
-  Statement& bind(int index, const std::string& text) { return bind(index, std::string_view(text)); }
-  Statement& bind(int index, const char* text) { return bind(index, std::string_view(text)); }
-  Statement& bind(int index, Blob data);  // copied; empty: a zero-length blob
-  Statement& bind_null(int index);
-  Statement& bind(int index, std::nullopt_t) { return bind_null(index); }
-  Statement& bind(int index, std::nullptr_t) { return bind_null(index); }
-  // 1 or 0 (only a bool: a pointer does not turn into one here)
-  template <class B>
-    requires std::same_as<B, bool>
-  Statement& bind(int index, B value) {
-    return bind(index, static_cast<std::int64_t>(value ? 1 : 0));
-  }
-  // The value, or NULL when empty.
-  template <class T>
-  Statement& bind(int index, const std::optional<T>& value) {
-    return value ? bind(index, *value) : bind_null(index);
-  }
-  // The alternative it holds.
-  template <class... Ts>
-  Statement& bind(int index, const std::variant<Ts...>& value) {
-    std::visit([&](const auto& alternative) { bind(index, alternative); }, value);
-    return *this;
-  }
-  // Binds the arguments to ?1, ?2, ... in order (a spread(list) to as many positions as it has
-  // values). Any type bind(index, value) takes: integers, double, bool, text, Blob, NULL
-  // (std::nullopt), std::optional and std::variant of those.
-  template <class... Args>
-  Statement& bind_all(const Args&... args) {
-    [[maybe_unused]] int index = 0;
-    (bind_next(index, args), ...);
-    return *this;
-  }
-
-  // -- stepping ----------------------------------------------------------------------------------
-  // One step: true when a row is available, false when the statement is done.
-  bool step();
-  // Steps to the end, ignoring any rows.
-  void run();
-  // Back to the start with every binding cleared (never throws: the error, if any, was
-  // reported by step()).
-  void reset() noexcept;
-
-  // The first row read by read(row), or nullopt when there is none (later rows are not read).
-  template <class F>
-  std::optional<detail::read_result<F>> first(F&& read) {
-    if (!step()) return std::nullopt;
-    return std::invoke(read, std::as_const(*this));
-  }
-  // read(row) of every row, in order.
-  template <class F>
-  std::vector<detail::read_result<F>> all(F&& read) {
-    std::vector<detail::read_result<F>> out;
-    while (step()) out.push_back(std::invoke(read, std::as_const(*this)));
-    return out;
-  }
-  // f(row) for every row.
-  template <class F>
-  void each(F&& f) {
-    while (step()) std::invoke(f, std::as_const(*this));
-  }
-  // The first row's columns 0.. as Ts (one value, or a tuple for several), or nullopt.
-  template <class... Ts>
-  std::optional<Columns<Ts...>> one() {
-    if (!step()) return std::nullopt;
-    return columns<Ts...>();
-  }
-  // The same for a statement that always yields a row (an aggregate, a pragma); throws
-  // StoreError when it yields none.
-  template <class... Ts>
-  Columns<Ts...> row() {
-    if (!step()) fail_no_row();
-    return columns<Ts...>();
-  }
-
-  // -- reading the current row: columns are numbered from 0, as in sqlite3_column_* -------------
-  bool is_null(int column) const;
-  std::int64_t int64(int column) const;
-  double real(int column) const;
-  std::string text(int column) const;
-  std::optional<std::int64_t> optional_int64(int column) const;
-  Blob blob(int column) const;  // valid until the next step/reset
-
-  // Column `index` as T: std::int64_t, double, bool (non-zero), std::string, std::vector<unsigned
-  // char> (a copy of the blob), or std::optional of one of those (nullopt for NULL).
-  template <class T>
-  T column(int index) const {
-    if constexpr (detail::is_optional<T>::value) {
-      if (is_null(index)) return std::nullopt;
-      return column<typename T::value_type>(index);
-    } else if constexpr (std::is_same_v<T, std::int64_t>) {
-      return int64(index);
-    } else if constexpr (std::is_same_v<T, double>) {
-      return real(index);
-    } else if constexpr (std::is_same_v<T, bool>) {
-      return int64(index) != 0;
-    } else if constexpr (std::is_same_v<T, std::string>) {
-      return text(index);
-    } else if constexpr (std::is_same_v<T, std::vector<unsigned char>>) {
-      const Blob data = blob(index);
-      return T(data.begin(), data.end());
-    } else {
-      static_assert(detail::always_false<T>, "no column reader for this type");
-    }
-  }
-  // Columns 0.. of the current row as Ts: one value, or a tuple for several.
-  template <class... Ts>
-  Columns<Ts...> columns() const {
-    if constexpr (sizeof...(Ts) == 1) {
-      return column<Ts...>(0);
-    } else {
-      return columns_from<Ts...>(std::index_sequence_for<Ts...>{});
-    }
-  }
-
-  std::string sql() const;
-  sqlite3_stmt* get() const { return stmt_; }
-
- private:
-  template <class T>
-  void bind_next(int& index, const T& value) {
-    ++index;
-    bind(index, value);
-  }
-  template <class Range>
-  void bind_next(int& index, const Spread<Range>& list) {
-    for (const auto& value : list.values) {
-      ++index;
-      bind(index, value);
-    }
-  }
-  template <class... Ts, std::size_t... I>
-  std::tuple<Ts...> columns_from(std::index_sequence<I...>) const {
-    return std::tuple<Ts...>{column<Ts>(static_cast<int>(I))...};
-  }
-  [[noreturn]] void fail_here(std::string_view what) const;
-  [[noreturn]] void fail_no_row() const;
-  sqlite3* db_ = nullptr;
-  sqlite3_stmt* stmt_ = nullptr;
-};
-
-// A cached statement lent by Database::cached: reset (bindings cleared, read locks released)
-// when the lease ends, so the statement never keeps a transaction open.
-class StatementLease {
- public:
-  explicit StatementLease(Statement& statement) : statement_(&statement) {}
-  ~StatementLease() { statement_->reset(); }
-  StatementLease(const StatementLease&) = delete;
-  StatementLease& operator=(const StatementLease&) = delete;
-  Statement* operator->() const { return statement_; }
-  Statement& operator*() const { return *statement_; }
-
- private:
-  Statement* statement_;
-};
-
-namespace detail {
-// Binds every argument but the last to the statement; returns the last (the callback).
-template <class Tuple, std::size_t... I>
-auto& bind_leading(Statement& s, const Tuple& args, std::index_sequence<I...>) {
-  s.bind_all(std::get<I>(args)...);
-  return std::get<sizeof...(I)>(args);
-}
-}  // namespace detail
-
-class Database {
+class Database final : public sql::Database {
  public:
   // sqlite3_open_v2(path, flags); extended result codes on.
   Database(const std::string& path, int flags);
-  ~Database();
-  Database(const Database&) = delete;
-  Database& operator=(const Database&) = delete;
+  ~Database() override;
 
   sqlite3* get() const { return db_; }
   const std::string& path() const { return path_; }
 
-  // Runs SQL text that may hold several statements and binds nothing (sqlite3_exec): pragmas,
-  // BEGIN/COMMIT and migration scripts only, never text built from user input.
-  void exec(const std::string& sql, std::string_view what);
-  // A fresh prepared statement, finalized with the returned object (SQL built at run time).
-  Statement prepare(std::string_view sql);
-  // A prepared statement kept for the life of the connection, keyed by its SQL text.
-  StatementLease cached(std::string_view sql);
-
-  // -- the query helper: each call takes the cached statement of `sql`, binds the parameters
-  // to ?1, ?2, ... (Statement::bind_all), steps it and resets it before returning. -------------
-
-  // Steps to the end; returns changes().
-  template <class... Args>
-  int run(std::string_view sql, const Args&... args) {
-    auto s = cached(sql);
-    s->bind_all(args...).run();
-    return changes();
-  }
-  // Steps to the end; returns last_insert_rowid().
-  template <class... Args>
-  std::int64_t insert(std::string_view sql, const Args&... args) {
-    auto s = cached(sql);
-    s->bind_all(args...).run();
-    return last_insert_rowid();
-  }
-  // The first row's columns 0.. as Ts (Statement::one), or nullopt.
-  template <class... Ts, class... Args>
-  std::optional<Columns<Ts...>> one(std::string_view sql, const Args&... args) {
-    auto s = cached(sql);
-    return s->bind_all(args...).template one<Ts...>();
-  }
-  // The first row's columns of a statement that always yields a row (Statement::row).
-  template <class... Ts, class... Args>
-  Columns<Ts...> row(std::string_view sql, const Args&... args) {
-    auto s = cached(sql);
-    return s->bind_all(args...).template row<Ts...>();
-  }
-  // Whether the statement yields a row.
-  template <class... Args>
-  bool exists(std::string_view sql, const Args&... args) {
-    auto s = cached(sql);
-    return s->bind_all(args...).step();
-  }
-  // first(sql, parameters..., read): read(row) of the first row, or nullopt (Statement::first).
-  template <class... A>
-  auto first(std::string_view sql, A&&... a) {
-    static_assert(sizeof...(A) >= 1, "first(sql, parameters..., read)");
-    auto s = cached(sql);
-    auto& read = detail::bind_leading(*s, std::forward_as_tuple(a...), std::make_index_sequence<sizeof...(A) - 1>{});
-    return s->first(read);
-  }
-  // all(sql, parameters..., read): read(row) of every row (Statement::all).
-  template <class... A>
-  auto all(std::string_view sql, A&&... a) {
-    static_assert(sizeof...(A) >= 1, "all(sql, parameters..., read)");
-    auto s = cached(sql);
-    auto& read = detail::bind_leading(*s, std::forward_as_tuple(a...), std::make_index_sequence<sizeof...(A) - 1>{});
-    return s->all(read);
-  }
-  // each(sql, parameters..., f): f(row) for every row.
-  template <class... A>
-  void each(std::string_view sql, A&&... a) {
-    static_assert(sizeof...(A) >= 1, "each(sql, parameters..., f)");
-    auto s = cached(sql);
-    auto& f = detail::bind_leading(*s, std::forward_as_tuple(a...), std::make_index_sequence<sizeof...(A) - 1>{});
-    s->each(f);
-  }
+  sql::Dialect dialect() const override { return sql::Dialect::sqlite; }
+  void exec(const std::string& sql, std::string_view what) override;
+  void exec_quietly(const std::string& sql) noexcept override;
+  int changes() const override;
+  bool in_transaction() const override;
+  void begin(sql::TransactionKind kind) override;
+  int schema_version() override;  // PRAGMA user_version
+  void set_schema_version(int version) override;
 
   std::int64_t last_insert_rowid() const;
-  int changes() const;
   // Extended result code of the last failed call on this connection.
   int extended_errcode() const;
-  // Whether a transaction is open on the connection (not in autocommit mode).
-  bool in_transaction() const;
+
+ protected:
+  std::unique_ptr<sql::Cursor> open_cursor(std::string_view sql, bool persistent) override;
+  std::int64_t inserted_id(Statement& s) override;
 
  private:
   std::string path_;
   sqlite3* db_ = nullptr;
-  std::unordered_map<std::string, std::unique_ptr<Statement>> cache_;
-};
-
-// SAVEPOINT <name> (a fixed name, never user input) ... RELEASE <name>. Left unreleased, it is
-// rolled back to and released, unless the transaction around it is gone already.
-class Savepoint {
- public:
-  Savepoint(Database& db, const std::string& name);
-  ~Savepoint() { rollback(); }
-  Savepoint(const Savepoint&) = delete;
-  Savepoint& operator=(const Savepoint&) = delete;
-  // RELEASE: its statements join the enclosing transaction. Throws on failure (the savepoint
-  // stays open, to be rolled back).
-  void release();
-  // ROLLBACK TO and RELEASE, ignoring errors (an error may have rolled everything back).
-  void rollback() noexcept;
-
- private:
-  Database& db_;
-  std::string release_, rollback_to_;
-  bool open_ = false;
-};
-
-class Transaction {
- public:
-  enum class Kind { deferred, immediate };
-  // BEGIN DEFERRED (readers: the snapshot starts at the first read) or BEGIN IMMEDIATE
-  // (writers: takes the write lock at once, so a busy database fails here, not mid-way).
-  // Inside a transaction already open on the connection (Store::write_batch) it is a
-  // SAVEPOINT instead: its commit releases it into the outer transaction, and its rollback
-  // undoes only its own statements.
-  explicit Transaction(Database& db, Kind kind = Kind::immediate);
-  // Rolls back unless committed.
-  ~Transaction();
-  Transaction(const Transaction&) = delete;
-  Transaction& operator=(const Transaction&) = delete;
-  void commit();
-
- private:
-  Database& db_;
-  std::optional<Savepoint> nested_;
-  bool open_ = false;
-};
-
-// A connection and the mutex that guards it (recursive: Store::write_batch holds the writer's
-// while its jobs take it again). lock() is the way to the Database: the handle holds the mutex
-// for as long as it lives, so `connection.lock()->run(...)` is one statement under it and
-// `auto db = connection.lock();` covers a block.
-class Connection {
- public:
-  Connection(const std::string& path, int flags) : db_(path, flags) {}
-  Connection(const Connection&) = delete;
-  Connection& operator=(const Connection&) = delete;
-
-  class Locked {
-   public:
-    explicit Locked(Connection& connection) : lock_(connection.mutex_), db_(connection.db_) {}
-    Locked(const Locked&) = delete;
-    Locked& operator=(const Locked&) = delete;
-    Database* operator->() const { return &db_; }
-    Database& operator*() const { return db_; }
-
-   private:
-    std::lock_guard<std::recursive_mutex> lock_;
-    Database& db_;
-  };
-  [[nodiscard]] Locked lock() { return Locked(*this); }
-
- private:
-  std::recursive_mutex mutex_;
-  Database db_;
 };
 
 }  // namespace maglev::server::sqlite

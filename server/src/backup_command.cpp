@@ -8,6 +8,7 @@
 // of it (and cannot restart it, as they would restart a copy made in several steps from another
 // process). The source is opened read-only and is never changed; no migration is applied to it.
 #include "commands.h"
+#include "maglev/server/store.h"
 
 #include <sqlite3.h>
 
@@ -99,6 +100,12 @@ int backup(int argc, char** argv) {
   }
   if (source.empty() || destination.empty()) {
     std::cerr << "maglev-lab backup: " << (source.empty() ? "--database" : "--output") << " is required\n" << kUsage;
+    return 2;
+  }
+  if (maglev::server::is_postgresql_url(source)) {
+    std::cerr << "maglev-lab backup: " << maglev::server::describe_database(source)
+              << " is a PostgreSQL database; backup copies an SQLite file. Back PostgreSQL up with pg_dump "
+                 "(docs/scale-out.md)\n";
     return 2;
   }
   namespace fs = std::filesystem;

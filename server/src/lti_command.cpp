@@ -56,7 +56,7 @@ int lti(int argc, char** argv) {
   if (!loaded) return 2;
   const ServerOptions& options = *loaded;
   try {
-    auto store = open_sqlite_store(options.database, options.migrations);
+    auto store = open_store(options.database, options.migrations);
     LtiStore& lti = store->lti();
     if (words[0] == "add-platform" && words.size() == 1) {
       auto one = [&](const char* f) -> std::string {

@@ -53,7 +53,7 @@ int serve(int argc, char** argv) {
   try {
     LabServer server(options, [](const std::string& line) { std::cout << "maglev-lab: " << line << std::endl; });
     std::cout << "maglev-lab: serving http://" << options.address << ":" << server.port() << " (database "
-              << options.database << ", web root " << options.web_root << ")" << std::endl;
+              << describe_database(options.database) << ", web root " << options.web_root << ")" << std::endl;
     server.run(true);
     std::cout << "maglev-lab: stopping; live sessions are stored as stopped" << std::endl;
   } catch (const std::exception& e) {
@@ -100,7 +100,7 @@ int users(int argc, char** argv) {
   if (!loaded) return 2;
   const ServerOptions& options = *loaded;
   try {
-    auto store = open_sqlite_store(options.database, options.migrations);
+    auto store = open_store(options.database, options.migrations);
     const auto env = environment();
     auto password = [&] {
       auto it = env.find("MAGLEV_PASSWORD");

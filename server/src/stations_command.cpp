@@ -48,7 +48,7 @@ int stations(int argc, char** argv) {
   if (!loaded) return 2;
   const ServerOptions& options = *loaded;
   try {
-    auto store = open_sqlite_store(options.database, options.migrations);
+    auto store = open_store(options.database, options.migrations);
     StationStore& stations = store->stations();
     if (words[0] == "add" && words.size() == 2) {
       if (const std::string why = check_station_name(words[1]); !why.empty()) {

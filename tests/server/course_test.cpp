@@ -3,6 +3,7 @@
 // hidden plant), regrade with history, overrides, refusals, job progress, the gradebook export,
 // a restart with a queued job, and the access rules tried route by route.
 #include "lab_client.h"
+#include "postgresql.h"
 
 #include "maglev/server/api.h"
 #include "maglev/server/auth.h"
@@ -63,10 +64,11 @@ struct Reply {
 // the grading job runner (started on demand).
 class Lab {
  public:
-  Lab() {
+  explicit Lab(lab_test::Engine engine) {
     char tmpl[] = "/tmp/maglev-course-test-XXXXXX";
     dir_ = mkdtemp(tmpl);
-    options_.database = dir_ + "/lab.sqlite";
+    database_.emplace(engine, dir_ + "/lab.sqlite");
+    options_.database = database_->database();
     options_.migrations = lab_test::migrations_dir();
     options_.password_cost = "minimal";
     options_.demo_accounts = false;
@@ -79,7 +81,7 @@ class Lab {
     std::filesystem::remove_all(dir_, ec);
   }
   void open() {
-    store_ = open_sqlite_store(options_.database, options_.migrations);
+    store_ = open_store(options_.database, options_.migrations);
     sessions_ = std::make_unique<SessionManager>(*store_, options_, metrics_);
     app_ = std::make_unique<App>(*store_, *sessions_, options_, metrics_);
   }
@@ -152,6 +154,7 @@ class Lab {
 
  private:
   std::string dir_;
+  std::optional<lab_test::EngineDatabase> database_;  // a PostgreSQL database lives as long as the lab
   ServerOptions options_;
   ServerMetrics metrics_;
   std::unique_ptr<Store> store_;
@@ -213,10 +216,10 @@ const json& criterion(const json& plant, const std::string& metric) {
 
 // A course of prof with ana and ben enrolled; cai is a student outside it; prof2 another
 // instructor; root an admin.
-class CourseApi : public ::testing::Test {
+class CourseApi : public ::testing::TestWithParam<lab_test::Engine> {
  protected:
   void SetUp() override {
-    lab = std::make_unique<Lab>();
+    lab = std::make_unique<Lab>(GetParam());
     ana = lab->user("ana", Role::student);
     ben = lab->user("ben", Role::student);
     cai = lab->user("cai", Role::student);
@@ -259,7 +262,7 @@ class CourseApi : public ::testing::Test {
 
 // Issue 7: the paper's Table 4 PD passes the settling criterion that Table 3's fails, graded
 // from a stored run (Table 4) and from a controller object (Table 3).
-TEST_F(CourseApi, Table4PassesTheCriterionThatTable3FailsThroughTheApi) {
+TEST_P(CourseApi, Table4PassesTheCriterionThatTable3FailsThroughTheApi) {
   lab->start_jobs();
   const auto a = assignment(spec());
   const auto run = lab->run("ana", read_example("cauca_pd_table4.json"));
@@ -319,7 +322,7 @@ TEST_F(CourseApi, Table4PassesTheCriterionThatTable3FailsThroughTheApi) {
 
 // Issue 7: a controller that loses the ball on hidden variants loses those points and the grade
 // says why; the student sees only the count and a pass summary, never the hidden plants.
-TEST_F(CourseApi, LosingTheBallOnAHiddenPlantLosesItsPointsAndSaysWhy) {
+TEST_P(CourseApi, LosingTheBallOnAHiddenPlantLosesItsPointsAndSaysWhy) {
   lab->start_jobs();
   const auto a = assignment(spec(hidden_plants()));
   auto s = submit(ana, a, {{"document", read_example("cauca_pd_table4.json")}});
@@ -352,7 +355,7 @@ TEST_F(CourseApi, LosingTheBallOnAHiddenPlantLosesItsPointsAndSaysWhy) {
 
 // A regrade after a rubric change changes the points, bumps rubric_version and keeps the old
 // grade in the history.
-TEST_F(CourseApi, RegradeAfterARubricChangeChangesThePointsAndKeepsHistory) {
+TEST_P(CourseApi, RegradeAfterARubricChangeChangesThePointsAndKeepsHistory) {
   lab->start_jobs();
   const auto a = assignment(spec());
   auto s = submit(ana, a, {{"controller", table(4)}});
@@ -393,7 +396,7 @@ TEST_F(CourseApi, RegradeAfterARubricChangeChangesThePointsAndKeepsHistory) {
 
 // An override needs a comment and points within the scale; it is recorded with who and when,
 // and final_points follows it.
-TEST_F(CourseApi, AnOverrideWithACommentIsRecordedAndCounts) {
+TEST_P(CourseApi, AnOverrideWithACommentIsRecordedAndCounts) {
   lab->start_jobs();
   const auto a = assignment(spec());
   auto s = submit(ben, a, {{"controller", table(3)}});
@@ -435,7 +438,7 @@ TEST_F(CourseApi, AnOverrideWithACommentIsRecordedAndCounts) {
 }
 
 // Refusals name what was wrong, and a refused submission uses no attempt.
-TEST_F(CourseApi, RefusalsNameWhatWasWrong) {
+TEST_P(CourseApi, RefusalsNameWhatWasWrong) {
   const auto past = assignment(spec(), {{"deadline_ms", 1000}}, "closed");
   auto late = submit(ana, past, {{"controller", table(4)}});
   EXPECT_EQ(late.status, 400);
@@ -498,7 +501,7 @@ TEST_F(CourseApi, RefusalsNameWhatWasWrong) {
 
 // A job goes queued → running → done, its percent rising to 100 (5 submissions × 6 plants ×
 // 10 s, so that it runs long enough to be seen running).
-TEST_F(CourseApi, AJobGoesQueuedRunningDoneWithItsPercent) {
+TEST_P(CourseApi, AJobGoesQueuedRunningDoneWithItsPercent) {
   json hidden = json::array();
   for (int k = 1; k <= 5; ++k) hidden.push_back({{"seed", k}, {"variations", {{"mass_kg", 0.05}}}});
   json s = spec(hidden);
@@ -545,7 +548,7 @@ TEST_F(CourseApi, AJobGoesQueuedRunningDoneWithItsPercent) {
 
 // The gradebook export: Moodle and Canvas CSV parse back, one row per enrolled student (the
 // best final points; empty without a grade), quoted properly.
-TEST_F(CourseApi, TheCsvExportForMoodleAndCanvasParsesBack) {
+TEST_P(CourseApi, TheCsvExportForMoodleAndCanvasParsesBack) {
   lab->start_jobs();
   const std::string title = "Lab 3, \"levitate\"";
   const auto a = assignment(spec(), {}, title);
@@ -586,7 +589,7 @@ TEST_F(CourseApi, TheCsvExportForMoodleAndCanvasParsesBack) {
 
 // A server stopped with a job queued and one running (created in the store, no runner): the
 // next start queues the running one again and finishes both, nothing lost.
-TEST_F(CourseApi, ARestartWithQueuedAndRunningJobsFinishesThem) {
+TEST_P(CourseApi, ARestartWithQueuedAndRunningJobsFinishesThem) {
   const auto a = assignment(spec());
   auto s1 = submit(ana, a, {{"controller", table(4)}});
   ASSERT_EQ(s1.status, 202);
@@ -616,7 +619,7 @@ TEST_F(CourseApi, ARestartWithQueuedAndRunningJobsFinishesThem) {
 }
 
 // Courses: join by code (and rotation), rename, remove a student, listings by role.
-TEST_F(CourseApi, CoursesJoinCodesAndListings) {
+TEST_P(CourseApi, CoursesJoinCodesAndListings) {
   const auto code = lab->get(prof, "/api/courses/" + path(course)).js()["join_code"].get<std::string>();
   EXPECT_EQ(lab->get(cai, "/api/courses/" + path(course)).status, 404);
   auto wrong = lab->post(cai, "/api/courses/join", {{"join_code", "NOPE2345"}});
@@ -722,7 +725,7 @@ std::string name(const Probe& p) { return std::string(http::to_string(p.method))
 
 }  // namespace
 
-TEST_F(CourseAccess, AStudentGetsForbiddenOnEveryInstructorRoute) {
+TEST_P(CourseAccess, AStudentGetsForbiddenOnEveryInstructorRoute) {
   auto probes = teacher_only();
   probes.push_back({http::verb::post, "/api/courses", {{"name", "mine"}}});
   for (const auto& p : probes) {
@@ -737,7 +740,7 @@ TEST_F(CourseAccess, AStudentGetsForbiddenOnEveryInstructorRoute) {
   EXPECT_EQ(lab->get(prof, "/api/courses/" + path(course)).js()["student_count"], 3);
 }
 
-TEST_F(CourseAccess, AnotherInstructorGetsNotFoundOnEveryRouteOfTheCourse) {
+TEST_P(CourseAccess, AnotherInstructorGetsNotFoundOnEveryRouteOfTheCourse) {
   auto probes = teacher_only();
   for (const auto& p : shared()) probes.push_back(p);
   probes.push_back({http::verb::post, "/api/assignments/" + path(a) + "/submissions", {{"controller", table(4)}}});
@@ -756,7 +759,7 @@ TEST_F(CourseAccess, AnotherInstructorGetsNotFoundOnEveryRouteOfTheCourse) {
 // course reads everything its instructor reads and grades, and changes neither the course nor
 // its assignments; an instructor of its staff may do all its own instructor may. Both are
 // student accounts: the role is the course's, never global.
-TEST_F(CourseAccess, ATeachingAssistantReadsAndGradesButChangesNeitherCourseNorSpec) {
+TEST_P(CourseAccess, ATeachingAssistantReadsAndGradesButChangesNeitherCourseNorSpec) {
   const std::string ta = lab->user("tess", Role::student);
   lab->courses().set_course_staff(course, lab->ids.at("tess"), CourseRole::assistant, 0);
   const std::string c = "/api/courses/" + path(course), as = "/api/assignments/" + path(a);
@@ -792,7 +795,7 @@ TEST_F(CourseAccess, ATeachingAssistantReadsAndGradesButChangesNeitherCourseNorS
   EXPECT_EQ(lab->get(ta, "/api/courses/" + path(other)).status, 404);
 }
 
-TEST_F(CourseAccess, AnInstructorOfTheCoursesStaffHasItsInstructorsRoutes) {
+TEST_P(CourseAccess, AnInstructorOfTheCoursesStaffHasItsInstructorsRoutes) {
   const std::string co = lab->user("coteacher", Role::student);
   lab->courses().set_course_staff(course, lab->ids.at("coteacher"), CourseRole::instructor, 0);
   for (const auto& p : teacher_only()) {
@@ -805,7 +808,7 @@ TEST_F(CourseAccess, AnInstructorOfTheCoursesStaffHasItsInstructorsRoutes) {
 
 // What staff read is scoped to their courses: the runs of the students enrolled in them (and
 // their own), nobody else's, in the list and one by one.
-TEST_F(CourseAccess, StaffReadTheRunsOfTheirCoursesStudentsOnly) {
+TEST_P(CourseAccess, StaffReadTheRunsOfTheirCoursesStudentsOnly) {
   const std::string r = "/api/runs/" + path(run);
   EXPECT_EQ(lab->get(prof, r).status, 200);
   EXPECT_EQ(lab->get(prof2, r).status, 404) << "an instructor of another course";
@@ -824,7 +827,7 @@ TEST_F(CourseAccess, StaffReadTheRunsOfTheirCoursesStudentsOnly) {
   EXPECT_EQ(lab->get(prof, r).status, 404);
 }
 
-TEST_F(CourseAccess, AnAdminCanDoEverything) {
+TEST_P(CourseAccess, AnAdminCanDoEverything) {
   auto probes = shared();
   for (const auto& p : teacher_only()) probes.push_back(p);
   for (const auto& p : probes) {
@@ -841,7 +844,7 @@ TEST_F(CourseAccess, AnAdminCanDoEverything) {
   for (const auto& p : shared()) EXPECT_EQ(lab->call(prof, p.method, p.target, p.body).status, 200) << name(p);
 }
 
-TEST_F(CourseAccess, AStudentCannotReadAnotherStudentsSubmissionGradeOrJob) {
+TEST_P(CourseAccess, AStudentCannotReadAnotherStudentsSubmissionGradeOrJob) {
   EXPECT_EQ(lab->get(ben, "/api/submissions/" + path(sub)).status, 404);
   EXPECT_EQ(lab->get(ben, "/api/jobs/" + path(job)).status, 404);
   auto list = lab->get(ben, "/api/assignments/" + path(a) + "/submissions");
@@ -860,7 +863,7 @@ TEST_F(CourseAccess, AStudentCannotReadAnotherStudentsSubmissionGradeOrJob) {
 }
 
 // The hidden variants never appear in a student's response, raw body text.
-TEST_F(CourseAccess, TheHiddenPlantsNeverReachAStudent) {
+TEST_P(CourseAccess, TheHiddenPlantsNeverReachAStudent) {
   std::vector<Reply> replies;
   for (const auto& p : shared()) replies.push_back(lab->call(ana, p.method, p.target, p.body));
   replies.push_back(lab->get(ana, "/api/courses"));
@@ -879,3 +882,9 @@ TEST_F(CourseAccess, TheHiddenPlantsNeverReachAStudent) {
   const auto t = lab->get(prof, "/api/submissions/" + path(sub));
   for (const auto& w : {"secret-coil-L", "resistance_Ohm", "varied"}) EXPECT_NE(t.body.find(w), std::string::npos) << w;
 }
+
+// The course API on both engines: SQLite and PostgreSQL (a fresh database on the test cluster).
+INSTANTIATE_TEST_SUITE_P(Engines, CourseApi, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),
+                         lab_test::engine_name);
+INSTANTIATE_TEST_SUITE_P(Engines, CourseAccess, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),
+                         lab_test::engine_name);

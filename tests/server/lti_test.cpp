@@ -8,6 +8,8 @@
 #include "maglev/server/lti_store.h"
 #include "maglev/server/course_store.h"
 
+#include "postgresql.h"
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -153,8 +155,23 @@ TEST(LtiClaims, RolesMapToTheCourseAndNeverAboveIt) {
   EXPECT_EQ(launch_role({m + "ContentDeveloper"}), LaunchRole::none);
 }
 
-TEST(LtiKeys, ARotatedKeyIsPublishedAtOnceSignsAfterTheLeadAndTheOldOneGoesAnHourLater) {
-  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+// The store tests here run on both engines (SQLite in memory, PostgreSQL on the test cluster).
+class LtiKeys : public ::testing::TestWithParam<lab_test::Engine> {};
+class LtiOutbox : public ::testing::TestWithParam<lab_test::Engine> {};
+class LtiDeepLinking : public ::testing::TestWithParam<lab_test::Engine> {};
+class LtiProvision : public ::testing::TestWithParam<lab_test::Engine> {};
+INSTANTIATE_TEST_SUITE_P(Engines, LtiKeys, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),
+                         lab_test::engine_name);
+INSTANTIATE_TEST_SUITE_P(Engines, LtiOutbox, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),
+                         lab_test::engine_name);
+INSTANTIATE_TEST_SUITE_P(Engines, LtiDeepLinking, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),
+                         lab_test::engine_name);
+INSTANTIATE_TEST_SUITE_P(Engines, LtiProvision, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),
+                         lab_test::engine_name);
+
+TEST_P(LtiKeys, ARotatedKeyIsPublishedAtOnceSignsAfterTheLeadAndTheOldOneGoesAnHourLater) {
+  lab_test::EngineDatabase database(GetParam(), ":memory:");
+  auto store = open_store(database.database(), lab_test::migrations_dir());
   ToolKeys keys(store->lti(), std::chrono::seconds(600));
   const std::int64_t t0 = 1'000'000'000'000;
   const auto [first, first_key] = keys.signing_key(t0);
@@ -183,8 +200,9 @@ TEST(LtiKeys, ARotatedKeyIsPublishedAtOnceSignsAfterTheLeadAndTheOldOneGoesAnHou
 // The score outbox's order (lti_store.h): only the oldest pending score of each (assignment,
 // student) is due, so one student's scores go out in order; a deferred one waits its time; a
 // failed one no longer holds the next back.
-TEST(LtiOutbox, OnlyTheOldestPendingScoreOfEachStudentIsDue) {
-  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+TEST_P(LtiOutbox, OnlyTheOldestPendingScoreOfEachStudentIsDue) {
+  lab_test::EngineDatabase database(GetParam(), ":memory:");
+  auto store = open_store(database.database(), lab_test::migrations_dir());
   auto& courses = store->courses();
   const auto prof = store->create_user("prof", Role::instructor, "x", 0);
   const auto ana = store->create_user("ana", Role::student, "x", 0);
@@ -237,8 +255,9 @@ TEST(LtiOutbox, OnlyTheOldestPendingScoreOfEachStudentIsDue) {
 // once; the answer is signed by the tool for the platform, names the assignment in its custom
 // parameter and carries its line item; a later launch of the link finds the assignment only in
 // its own course.
-TEST(LtiDeepLinking, TheAnswerIsSignedForThePlatformAndALaterLaunchFindsTheAssignment) {
-  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+TEST_P(LtiDeepLinking, TheAnswerIsSignedForThePlatformAndALaterLaunchFindsTheAssignment) {
+  lab_test::EngineDatabase database(GetParam(), ":memory:");
+  auto store = open_store(database.database(), lab_test::migrations_dir());
   ServerOptions options;
   options.lti_key_lead_s = 0;
   LtiTool tool(*store, options, nullptr);
@@ -356,8 +375,9 @@ TEST(LtiDeepLinking, TheAnswerIsSignedForThePlatformAndALaterLaunchFindsTheAssig
 
 // The first launches of a class come at once, and a double click sends one twice: provisioning
 // the same user and course from many threads makes one user, one course, and refuses nobody.
-TEST(LtiProvision, ConcurrentFirstLaunchesMakeOneUserAndOneCourse) {
-  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+TEST_P(LtiProvision, ConcurrentFirstLaunchesMakeOneUserAndOneCourse) {
+  lab_test::EngineDatabase database(GetParam(), ":memory:");
+  auto store = open_store(database.database(), lab_test::migrations_dir());
   ServerOptions options;
   LtiTool tool(*store, options, nullptr);
   const LtiPlatform p = registered_platform(*store);

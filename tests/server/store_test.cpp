@@ -1,12 +1,17 @@
-// Tests of the SQLite store (store.h, server/lib/sqlite_store.cpp): migrations and schema
-// versions, users, tokens, the run lifecycle with bit-exact traces, list_runs (filters, sorts,
-// paging, query plans), SQL metacharacters, crash recovery, cascading deletes, online backup
-// under concurrent writes and the integrity check. ":memory:" and temporary files.
+// Tests of the store (store.h, server/lib/sql_store.cpp): migrations and schema versions, users,
+// tokens, the run lifecycle with bit-exact traces, list_runs (filters, sorts, paging, query
+// plans), SQL metacharacters, crash recovery, cascading deletes, online backup under concurrent
+// writes and the integrity check. The tests of what both engines do (the OnEngine suites) run on
+// SQLite (temporary files) and on PostgreSQL (a fresh database on the test cluster); the
+// migrations, backup and query-plan tests are SQLite's.
 #include "test_paths.h"
 #include "maglev/server/store.h"
 
-#include "sqlite.h"        // white box (server/lib): raw connections
-#include "sqlite_store.h"  // and list_runs_sql
+#include "postgres.h"      // white box (server/lib): raw connections
+#include "postgresql.h"
+#include "sqlite.h"
+#include "sql.h"
+#include "sql_store.h"  // and list_runs_sql
 
 #include <gtest/gtest.h>
 
@@ -78,6 +83,31 @@ bool has_table(sqlite::Database& db, const std::string& name) {
   s.step();
   return s.int64(0) == 1;
 }
+
+// Store tests that run on both engines: the store is opened on the test's database, SQLite's
+// file or a fresh PostgreSQL database; open() again is the same database after a restart.
+class OnEngine : public ::testing::TestWithParam<lab_test::Engine> {
+ protected:
+  std::unique_ptr<Store> open() { return open_store(database(), migrations_dir()); }
+  const std::string& database() {
+    if (!db_) db_.emplace(GetParam(), (dir_ / "lab.db").string());
+    return db_->database();
+  }
+  // A raw connection to the database, for what the interface does not show.
+  std::unique_ptr<sql::Database> raw_connection() {
+    if (GetParam() == lab_test::Engine::postgresql) return std::make_unique<postgres::Database>(database());
+    return std::make_unique<sqlite::Database>(database(), SQLITE_OPEN_READWRITE);
+  }
+  std::int64_t scalar_of(const std::string& sql) { return raw_connection()->row<std::int64_t>(sql); }
+  bool sqlite() const { return GetParam() == lab_test::Engine::sqlite; }
+
+  TempDir dir_;
+  std::optional<lab_test::EngineDatabase> db_;
+};
+
+#define ON_BOTH_ENGINES(suite)                                                                         \
+  INSTANTIATE_TEST_SUITE_P(Engines, suite, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql), \
+                           lab_test::engine_name)
 
 template <class F>
 std::string error_of(F&& f) {
@@ -254,11 +284,25 @@ TEST(StoreMigrations, UnopenableFileIsReported) {
             std::string::npos);
 }
 
+// The suites that run on both engines.
+using StoreUsers = OnEngine;
+using StoreTokens = OnEngine;
+using StoreRuns = OnEngine;
+using StoreBatch = OnEngine;
+using StoreConcurrency = OnEngine;
+using StoreTiming = OnEngine;
+ON_BOTH_ENGINES(StoreUsers);
+ON_BOTH_ENGINES(StoreTokens);
+ON_BOTH_ENGINES(StoreRuns);
+ON_BOTH_ENGINES(StoreBatch);
+ON_BOTH_ENGINES(StoreConcurrency);
+ON_BOTH_ENGINES(StoreTiming);
+
 // ---------------------------------------------------------------------------------------------
 // Users and tokens
 
-TEST(StoreUsers, CreateFindDuplicate) {
-  auto store = memory_store();
+TEST_P(StoreUsers, CreateFindDuplicate) {
+  auto store = open();
   EXPECT_EQ(store->count_users(), 0);
   const auto ada = store->create_user("ada", Role::admin, "$argon2id$ada", 100);
   const auto bob = store->create_user("bob", Role::student, "$argon2id$bob", 200);
@@ -296,8 +340,8 @@ TEST(StoreUsers, CreateFindDuplicate) {
   EXPECT_FALSE(parse_role("root"));
 }
 
-TEST(StoreTokens, ExpiryAndDeletion) {
-  auto store = memory_store();
+TEST_P(StoreTokens, ExpiryAndDeletion) {
+  auto store = open();
   const auto ada = store->create_user("ada", Role::admin, "h", 0);
   store->create_token("hash-1", {ada, "session", 5000});
   store->create_token("hash-2", {ada, "api", 9000});
@@ -320,8 +364,8 @@ TEST(StoreTokens, ExpiryAndDeletion) {
   store->delete_token("hash-2");  // absent: nothing to do
 }
 
-TEST(StoreTokens, PurgeDeletesOnlyExpiredTokens) {
-  auto store = memory_store();
+TEST_P(StoreTokens, PurgeDeletesOnlyExpiredTokens) {
+  auto store = open();
   const auto ada = store->create_user("ada", Role::admin, "h", 0);
   store->create_token("old-1", {ada, "session", 1000});
   store->create_token("old-2", {ada, "api", 2000});
@@ -339,8 +383,8 @@ TEST(StoreTokens, PurgeDeletesOnlyExpiredTokens) {
 // ---------------------------------------------------------------------------------------------
 // Runs
 
-TEST(StoreRuns, LifecycleRoundTrip) {
-  auto store = memory_store();
+TEST_P(StoreRuns, LifecycleRoundTrip) {
+  auto store = open();
   const auto ada = store->create_user("ada", Role::student, "h", 0);
   RunStart start = run_start(ada, "paper-2019");
   start.document["weird"] = {1e-300, -0.0, 0.1, "ünïcødé", nullptr};
@@ -421,8 +465,8 @@ TEST(StoreRuns, LifecycleRoundTrip) {
   EXPECT_NE(error_of([&] { store->update_progress(id + 100, 1, 1); }).find("no such run"), std::string::npos);
 }
 
-TEST(StoreRuns, ChunksAreCheckedAndRunsValidated) {
-  auto store = memory_store();
+TEST_P(StoreRuns, ChunksAreCheckedAndRunsValidated) {
+  auto store = open();
   const auto ada = store->create_user("ada", Role::student, "h", 0);
   const auto id = store->create_run(run_start(ada, "p", 0, 3));
   EXPECT_NE(error_of([&] { store->append_trace_chunk(id, make_chunk(0, 10, 8)); })
@@ -449,20 +493,15 @@ TEST(StoreRuns, ChunksAreCheckedAndRunsValidated) {
 }
 
 // The writer's flush round: one transaction for all jobs, each job undone alone when it fails.
-TEST(StoreBatch, OneTransactionWithEachJobIsolated) {
-  TempDir dir;
-  const auto file = dir / "lab.db";
-  auto store = open_sqlite_store(file, migrations_dir());
+TEST_P(StoreBatch, OneTransactionWithEachJobIsolated) {
+  auto store = open();
   const auto ada = store->create_user("ada", Role::student, "h", 0);
   const auto a = store->create_run(run_start(ada, "a", 0, 3));
   const auto b = store->create_run(run_start(ada, "b", 0, 3));
   const auto c = store->create_run(run_start(ada, "c", 0, 3));
-  auto other = raw(file);   // another connection sees only what is committed
+  auto other = raw_connection();   // another connection sees only what is committed
   auto chunks_seen = [&](std::int64_t run) {
-    auto q = other.prepare("SELECT count(*) FROM trace_chunks WHERE run_id = ?");
-    q.bind(1, run);
-    q.step();
-    return q.int64(0);
+    return other->row<std::int64_t>("SELECT count(*) FROM trace_chunks WHERE run_id = ?", run);
   };
   std::int64_t seen_inside = -1;
   std::vector<Store::WriteJob> jobs = {
@@ -499,10 +538,10 @@ TEST(StoreBatch, OneTransactionWithEachJobIsolated) {
 
 // Users ada, bob, cy; 30 runs, started one second apart, presets/outcomes/metrics varied.
 struct Fixture {
-  std::unique_ptr<Store> store = memory_store();
+  std::unique_ptr<Store> store;
   std::int64_t ada = 0, bob = 0, cy = 0;
   std::vector<std::int64_t> ids;
-  Fixture() {
+  explicit Fixture(std::unique_ptr<Store> opened) : store(std::move(opened)) {
     ada = store->create_user("ada", Role::student, "h", 0);
     bob = store->create_user("bob", Role::student, "h", 0);
     cy = store->create_user("cy", Role::instructor, "h", 0);
@@ -527,8 +566,8 @@ std::vector<std::int64_t> ids_of(const RunPage& page) {
   return out;
 }
 
-TEST(StoreRuns, ListRunsFiltersSortsAndPages) {
-  Fixture f;
+TEST_P(StoreRuns, ListRunsFiltersSortsAndPages) {
+  Fixture f(open());
   auto& store = *f.store;
 
   RunQuery all;
@@ -640,8 +679,8 @@ TEST(StoreRuns, ListRunsFiltersSortsAndPages) {
   EXPECT_EQ(store.list_runs({}).total, 30);
 }
 
-TEST(StoreRuns, SqlMetacharactersAreStoredLiterally) {
-  auto store = memory_store();
+TEST_P(StoreRuns, SqlMetacharactersAreStoredLiterally) {
+  auto store = open();
   const std::string evil = "'; DROP TABLE runs; --";
   const std::string evil2 = "x\" OR \"1\"=\"1' OR '1'='1";
   const auto u = store->create_user(evil, Role::student, "h'ash\"", 0);
@@ -688,15 +727,15 @@ TEST(StoreRuns, SqlMetacharactersAreStoredLiterally) {
 
   EXPECT_EQ(store->count_users(), 2);
   EXPECT_EQ(store->list_runs({}).total, 2);
-  EXPECT_EQ(store->integrity_check(), "ok");
+  if (sqlite()) {
+    EXPECT_EQ(store->integrity_check(), "ok");
+  }
 }
 
-TEST(StoreRuns, AbortRunningRunsAfterACrash) {
-  TempDir dir;
-  const auto file = dir / "lab.db";
+TEST_P(StoreRuns, AbortRunningRunsAfterACrash) {
   std::int64_t with_chunks = 0, without = 0, done = 0;
   {
-    auto store = open_sqlite_store(file, migrations_dir());
+    auto store = open();
     const auto ada = store->create_user("ada", Role::student, "h", 0);
     with_chunks = store->create_run(run_start(ada));
     without = store->create_run(run_start(ada));
@@ -708,7 +747,7 @@ TEST(StoreRuns, AbortRunningRunsAfterACrash) {
     store->append_trace_chunk(done, make_chunk(0, 10, 8));
     store->finish_run(done, finish_with("completed", {{"iae", 1.0}}, 10));
   }  // "crash": the process ends with two runs running
-  auto store = open_sqlite_store(file, migrations_dir());
+  auto store = open();
   EXPECT_EQ(store->abort_running_runs("server restarted", 5'000), 2);
   const auto a = store->get_run(with_chunks)->summary;
   EXPECT_EQ(a.outcome, "aborted");
@@ -726,10 +765,8 @@ TEST(StoreRuns, AbortRunningRunsAfterACrash) {
   EXPECT_EQ(store->abort_running_runs("again", 6'000), 0);
 }
 
-TEST(StoreRuns, DeleteCascadesToChangesAndChunks) {
-  TempDir dir;
-  const auto file = dir / "lab.db";
-  auto store = open_sqlite_store(file, migrations_dir());
+TEST_P(StoreRuns, DeleteCascadesToChangesAndChunks) {
+  auto store = open();
   const auto ada = store->create_user("ada", Role::student, "h", 0);
   const auto keep = store->create_run(run_start(ada));
   const auto gone = store->create_run(run_start(ada));
@@ -744,11 +781,10 @@ TEST(StoreRuns, DeleteCascadesToChangesAndChunks) {
   EXPECT_TRUE(store->trace_chunks(gone).empty());
   EXPECT_EQ(store->trace_chunks(keep).size(), 2u);
   EXPECT_EQ(store->get_run(keep)->changes.size(), 1u);
-  auto db = raw(file);
-  EXPECT_EQ(scalar(db, "SELECT count(*) FROM trace_chunks WHERE run_id = " + std::to_string(gone)), 0);
-  EXPECT_EQ(scalar(db, "SELECT count(*) FROM run_changes WHERE run_id = " + std::to_string(gone)), 0);
-  EXPECT_EQ(scalar(db, "SELECT count(*) FROM trace_chunks"), 2);
-  EXPECT_EQ(scalar(db, "SELECT count(*) FROM run_changes"), 1);
+  EXPECT_EQ(scalar_of("SELECT count(*) FROM trace_chunks WHERE run_id = " + std::to_string(gone)), 0);
+  EXPECT_EQ(scalar_of("SELECT count(*) FROM run_changes WHERE run_id = " + std::to_string(gone)), 0);
+  EXPECT_EQ(scalar_of("SELECT count(*) FROM trace_chunks"), 2);
+  EXPECT_EQ(scalar_of("SELECT count(*) FROM run_changes"), 1);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -840,9 +876,8 @@ TEST(StoreIntegrity, CheckSaysOk) {
   EXPECT_EQ(open_sqlite_store(dir / "lab.db", migrations_dir())->integrity_check(), "ok");
 }
 
-TEST(StoreConcurrency, ReadersAndWritersOnManyThreads) {
-  TempDir dir;
-  auto store = open_sqlite_store(dir / "lab.db", migrations_dir());
+TEST_P(StoreConcurrency, ReadersAndWritersOnManyThreads) {
+  auto store = open();
   const auto ada = store->create_user("ada", Role::student, "h", 0);
   std::vector<std::thread> threads;
   std::atomic<int> failures{0};
@@ -873,7 +908,7 @@ TEST(StoreConcurrency, ReadersAndWritersOnManyThreads) {
 // Query plans and sizes
 
 std::string query_plan(sqlite::Database& db, const std::string& sql,
-                       const std::vector<sqlite::QueryValue>& values) {
+                       const std::vector<sql::QueryValue>& values) {
   auto s = db.prepare("EXPLAIN QUERY PLAN " + sql);
   int i = 0;
   for (const auto& v : values) {
@@ -907,7 +942,7 @@ TEST(StoreQueryPlan, EverySortIsAnIndexWalk) {
         q.preset = "default";
         q.controller_type = "lqr";
         q.started_after_ms = 1000;
-        const auto sql = sqlite::list_runs_sql(q);
+        const auto sql = sql::list_runs_sql(q, sql::Dialect::sqlite);
         auto values = sql.parameters;
         values.emplace_back(std::int64_t{50});
         values.emplace_back(std::int64_t{0});
@@ -922,7 +957,7 @@ TEST(StoreQueryPlan, EverySortIsAnIndexWalk) {
   // The main case of the issue, spelled out.
   RunQuery q;
   q.owner_id = 1;
-  const auto sql = sqlite::list_runs_sql(q);
+  const auto sql = sql::list_runs_sql(q, sql::Dialect::sqlite);
   const std::string plan = query_plan(db, sql.page, {std::int64_t{1}, std::int64_t{50}, std::int64_t{0}});
   EXPECT_NE(plan.find("USING INDEX runs_owner_started (owner_id=?)"), std::string::npos) << plan;
   EXPECT_NE(query_plan(db, sql.count, {std::int64_t{1}}).find("COVERING INDEX"), std::string::npos);
@@ -986,9 +1021,8 @@ TEST(StoreQueryPlan, HundredThousandRunsSanity) {
               by_started, by_iae);
 }
 
-TEST(StoreTiming, TenSecondRunAtOneKilohertzSanity) {
-  TempDir dir;
-  auto store = open_sqlite_store(dir / "lab.db", migrations_dir());
+TEST_P(StoreTiming, TenSecondRunAtOneKilohertzSanity) {
+  auto store = open();
   const auto ada = store->create_user("ada", Role::student, "h", 0);
   std::vector<TraceChunk> chunks;
   for (int c = 0; c < 10; ++c) chunks.push_back(make_chunk(c * 1000, 1000, 8));
@@ -1000,7 +1034,8 @@ TEST(StoreTiming, TenSecondRunAtOneKilohertzSanity) {
   }
   store->finish_run(id, finish_with("completed", {{"iae", 0.1}}, 10'000));
   const double ms = ms_since(t0);
-  std::printf("[ sanity   ] a 10 s run at 1 kHz (10 chunks of 1000 x 8) saved in %.2f ms\n", ms);
+  std::printf("[ sanity   ] %s: a 10 s run at 1 kHz (10 chunks of 1000 x 8) saved in %.2f ms\n",
+              sqlite() ? "SQLite" : "PostgreSQL", ms);
   EXPECT_EQ(store->trace_chunks(id).size(), 10u);
 }
 

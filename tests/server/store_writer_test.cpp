@@ -5,6 +5,8 @@
 
 #include "maglev/server/store_writer.h"
 
+#include "postgresql.h"
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -33,8 +35,14 @@ StoreWriter::Job job(StoreWriter::Job::Kind kind, std::int64_t run, std::functio
   return j;
 }
 
-TEST(StoreWriter, WritesInOrderAndRetriesAFailingWriteBeforeTheNext) {
-  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+// The store tests here run on both engines (SQLite in memory, PostgreSQL on the test cluster).
+class StoreWriting : public ::testing::TestWithParam<lab_test::Engine> {};
+INSTANTIATE_TEST_SUITE_P(Engines, StoreWriting, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),
+                         lab_test::engine_name);
+
+TEST_P(StoreWriting, WritesInOrderAndRetriesAFailingWriteBeforeTheNext) {
+  lab_test::EngineDatabase database(GetParam(), ":memory:");
+  auto store = open_store(database.database(), lab_test::migrations_dir());
   ServerMetrics metrics;
   StoreWriter writer(*store, metrics, 0);
   Writes w;
@@ -59,8 +67,9 @@ TEST(StoreWriter, WritesInOrderAndRetriesAFailingWriteBeforeTheNext) {
   EXPECT_EQ(metrics.store_errors.load(), 0);
 }
 
-TEST(StoreWriter, AChunkThatCannotBeStoredIsReportedAndTheRunsLaterChunksSkipped) {
-  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+TEST_P(StoreWriting, AChunkThatCannotBeStoredIsReportedAndTheRunsLaterChunksSkipped) {
+  lab_test::EngineDatabase database(GetParam(), ":memory:");
+  auto store = open_store(database.database(), lab_test::migrations_dir());
   ServerMetrics metrics;
   StoreWriter writer(*store, metrics, 0);
   Writes w;
@@ -85,8 +94,9 @@ TEST(StoreWriter, AChunkThatCannotBeStoredIsReportedAndTheRunsLaterChunksSkipped
   EXPECT_EQ(w.done, (std::vector<std::string>{"run 8 chunk 0", "run 7 finish"}));
 }
 
-TEST(StoreWriter, TheBacklogCountsQueuedBytesAndStopWritesWhatIsQueued) {
-  auto store = open_sqlite_store(":memory:", lab_test::migrations_dir());
+TEST_P(StoreWriting, TheBacklogCountsQueuedBytesAndStopWritesWhatIsQueued) {
+  lab_test::EngineDatabase database(GetParam(), ":memory:");
+  auto store = open_store(database.database(), lab_test::migrations_dir());
   ServerMetrics metrics;
   Writes w;
   std::mutex gate;

@@ -1,7 +1,7 @@
 // What the LTI 1.3 tool keeps (migrations/0004_lti.sql, docs/lti.md): the registered platforms
 // and their deployments, the tool's signing keys, the launches under way, and the users and
-// courses that launches made. Reached as Store::lti(); the SQLite implementation is
-// sqlite_lti_store.cpp. Every method throws StoreError.
+// courses that launches made. Reached as Store::lti(); the implementation (SQLite and
+// PostgreSQL) is sql_lti_store.cpp. Every method throws StoreError.
 #pragma once
 
 #include "maglev/server/store.h"

@@ -1,6 +1,6 @@
 // What the lab keeps of its rig stations (migrations/0006_rig_stations.sql,
 // docs/rig-station.md): one row per registered station, with a hash of its token. Reached as
-// Store::stations(); the SQLite implementation is sqlite_station_store.cpp. Every method throws
+// Store::stations(); the implementation (both engines) is sql_station_store.cpp. Every method throws
 // StoreError.
 #pragma once
 

@@ -18,6 +18,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace maglev::server {
@@ -215,6 +216,8 @@ class Store {
   // sessions write.
   virtual void backup_to(const std::filesystem::path& destination) = 0;
   // PRAGMA integrity_check: "ok" or the problems found.
+  // backup_to and integrity_check are the SQLite store's: on PostgreSQL both throw StoreError
+  // pointing to pg_dump (docs/scale-out.md).
   virtual std::string integrity_check() = 0;
   virtual int schema_version() = 0;
 };
@@ -227,7 +230,25 @@ class Store {
 std::unique_ptr<Store> open_sqlite_store(const std::filesystem::path& path,
                                          const std::filesystem::path& migrations_dir);
 
-// The highest migration number in migrations_dir (the code's schema version).
+// Connects to the PostgreSQL database of `url` (postgresql://user[:password]@host[:port]/db,
+// libpq's URI) and applies every migrations/postgresql/NNNN_title.sql newer than its schema
+// version, each in its own transaction under the cluster-wide write lock, so that several
+// servers starting at once migrate once. The same errors as open_sqlite_store; a password in
+// the URL never appears in them.
+std::unique_ptr<Store> open_postgresql_store(const std::string& url, const std::filesystem::path& migrations_dir);
+
+// Whether `database` names a PostgreSQL database (postgresql:// or postgres://) rather than an
+// SQLite file.
+bool is_postgresql_url(std::string_view database);
+
+// How logs and messages name the database: the path, or the URL with its password as ***.
+std::string describe_database(const std::string& database);
+
+// open_postgresql_store for a PostgreSQL URL, open_sqlite_store for anything else (a path).
+std::unique_ptr<Store> open_store(const std::string& database, const std::filesystem::path& migrations_dir);
+
+// The highest migration number in migrations_dir (the code's schema version; the PostgreSQL
+// migrations under it have the same numbers).
 int latest_migration(const std::filesystem::path& migrations_dir);
 
 }  // namespace maglev::server

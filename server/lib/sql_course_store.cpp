@@ -1,8 +1,8 @@
-// The SQLite implementation of CourseStore (course_store.h) on SqliteStore's connections:
+// CourseStore (course_store.h) on SqlStore's connections, for SQLite and PostgreSQL:
 // courses, enrolments, assignments, submissions with their grade history and overrides, and
-// grading jobs (migrations/0002_courses.sql). Written with the query helper of sqlite.h.
-#include "sqlite.h"
-#include "sqlite_store.h"
+// grading jobs (migrations/0002_courses.sql). Written with the query layer of sql.h, for both engines.
+#include "sql.h"
+#include "sql_store.h"
 
 #include <nlohmann/json.hpp>
 
@@ -16,7 +16,7 @@ const char* to_string(CourseRole role) { return role == CourseRole::instructor ?
 
 }  // namespace maglev::server
 
-namespace maglev::server::sqlite {
+namespace maglev::server::sql {
 
 namespace {
 
@@ -142,11 +142,11 @@ JobRecord read_job(const Row& s) {
 // Tries of a new join code when the one drawn is taken already (UNIQUE), before giving up.
 constexpr int join_code_retries = 8;
 
-bool is_unique_violation(const Error& e) { return e.code() == SQLITE_CONSTRAINT_UNIQUE; }
+bool is_unique_violation(const Error& e) { return e.failure() == Failure::unique; }
 
-class SqliteCourseStore final : public CourseStore {
+class SqlCourseStore final : public CourseStore {
  public:
-  SqliteCourseStore(Connection& writer, Connection& reader) : writer_(writer), reader_(reader) {}
+  SqlCourseStore(Connection& writer, Connection& reader) : writer_(writer), reader_(reader) {}
 
   // -- courses ---------------------------------------------------------------------------------
 
@@ -157,8 +157,14 @@ class SqliteCourseStore final : public CourseStore {
       for (int tries = 0;; ++tries) {
         const std::string code = join_code();
         try {
-          return db->insert("INSERT INTO courses (name, instructor_id, join_code, created_at_ms) VALUES (?, ?, ?, ?)",
-                            name, instructor_id, code, now_ms);
+          // Each try in its own transaction (or savepoint): a failed statement aborts a
+          // PostgreSQL transaction, and the next try must not run in it.
+          Transaction tx(*db);
+          const std::int64_t id = db->insert(
+              "INSERT INTO courses (name, instructor_id, join_code, created_at_ms) VALUES (?, ?, ?, ?)", name,
+              instructor_id, code, now_ms);
+          tx.commit();
+          return id;
         } catch (const Error& e) {
           if (!is_unique_violation(e) || tries >= join_code_retries) throw;
         }
@@ -248,8 +254,10 @@ class SqliteCourseStore final : public CourseStore {
       for (int tries = 0;; ++tries) {
         const std::string code = join_code();
         try {
+          Transaction tx(*db);  // each try alone, as in create_course
           if (db->run("UPDATE courses SET join_code = ? WHERE id = ?", code, id) == 0)
             throw StoreError("no such course");
+          tx.commit();
           return code;
         } catch (const Error& e) {
           if (!is_unique_violation(e) || tries >= join_code_retries) throw;
@@ -263,7 +271,7 @@ class SqliteCourseStore final : public CourseStore {
   bool enrol(std::int64_t course_id, std::int64_t user_id, std::int64_t now_ms) override {
     return guarded("enrol user " + std::to_string(user_id) + " in course " + std::to_string(course_id), [&] {
       return writer_.lock()->run(
-                 "INSERT OR IGNORE INTO enrolments (course_id, user_id, enrolled_at_ms) VALUES (?, ?, ?)", course_id,
+                 "INSERT INTO enrolments (course_id, user_id, enrolled_at_ms) VALUES (?, ?, ?) ON CONFLICT DO NOTHING", course_id,
                  user_id, now_ms) > 0;
     });
   }
@@ -581,7 +589,7 @@ class SqliteCourseStore final : public CourseStore {
 }  // namespace
 
 std::unique_ptr<CourseStore> make_course_store(Connection& writer, Connection& reader) {
-  return std::make_unique<SqliteCourseStore>(writer, reader);
+  return std::make_unique<SqlCourseStore>(writer, reader);
 }
 
-}  // namespace maglev::server::sqlite
+}  // namespace maglev::server::sql

@@ -1,6 +1,8 @@
-// What the two SQLite stores share (internal to maglev_server): the error guard of every store
-// method, the course store's factory (sqlite_course_store.cpp, used by sqlite_store.cpp), and
-// the SQL of SqliteStore::list_runs, exposed for the white-box tests.
+// What the parts of the SQL store share (internal to maglev_server): the error guard of every
+// store method, the factories of its course, LTI and station parts (sql_course_store.cpp, ...,
+// used by sql_store.cpp), and the SQL of SqlStore::list_runs, exposed for the white-box tests.
+// One SqlStore serves both engines (sql.h): SQLite (open_sqlite_store) and PostgreSQL
+// (open_postgresql_store).
 #pragma once
 
 #include "maglev/server/course_store.h"
@@ -17,9 +19,10 @@
 #include <variant>
 #include <vector>
 
-namespace maglev::server::sqlite {
+namespace maglev::server::sql {
 
-class Connection;  // sqlite.h
+class Connection;  // sql.h
+enum class Dialect;  // sql.h
 
 // Runs f; a StoreError, a JSON error or a filesystem error leaving it becomes
 // StoreError("<what>: ...") ("<what>: invalid JSON: ..." for JSON).
@@ -36,8 +39,8 @@ auto guarded(const std::string& what, F&& f) -> decltype(f()) {
   }
 }
 
-// The SQL of SqliteStore::list_runs, exposed for tests (EXPLAIN QUERY PLAN). Only fixed text
-// chosen from the query's fields: every value is a parameter. `count` binds `parameters`;
+// The SQL of SqlStore::list_runs in the dialect, exposed for tests (EXPLAIN QUERY PLAN). Only
+// fixed text chosen from the query's fields: every value is a parameter. `count` binds `parameters`;
 // `page` binds `parameters`, then the limit and the offset. Throws StoreError on an unknown
 // sort key.
 using QueryValue = std::variant<std::int64_t, std::string>;
@@ -46,13 +49,13 @@ struct ListRunsSql {
   std::string page;
   std::vector<QueryValue> parameters;
 };
-ListRunsSql list_runs_sql(const RunQuery& query);
+ListRunsSql list_runs_sql(const RunQuery& query, Dialect dialect);
 
-// The course part of the store (sqlite_course_store.cpp) on the store's two connections (the
-// same connection twice for ":memory:").
+// The course part of the store (sql_course_store.cpp) on the store's two connections (the
+// same connection twice for SQLite's ":memory:").
 std::unique_ptr<CourseStore> make_course_store(Connection& writer, Connection& reader);
-// The LTI part (sqlite_lti_store.cpp), likewise.
+// The LTI part (sql_lti_store.cpp) and the stations (sql_station_store.cpp), likewise.
 std::unique_ptr<LtiStore> make_lti_store(Connection& writer, Connection& reader);
 std::unique_ptr<StationStore> make_station_store(Connection& writer, Connection& reader);
 
-}  // namespace maglev::server::sqlite
+}  // namespace maglev::server::sql

@@ -1,13 +1,13 @@
-// The SQLite implementation of LtiStore (lti_store.h) on SqliteStore's connections
-// (migrations/0004_lti.sql), written with the query helper of sqlite.h.
+// The SQL implementation (SQLite and PostgreSQL) of LtiStore (lti_store.h) on SqlStore's connections
+// (migrations/0004_lti.sql), written with the query layer of sql.h, for both engines.
 #include "maglev/server/lti_store.h"
 
-#include "sqlite.h"
-#include "sqlite_store.h"
+#include "sql.h"
+#include "sql_store.h"
 
 #include <string>
 
-namespace maglev::server::sqlite {
+namespace maglev::server::sql {
 
 namespace {
 
@@ -63,9 +63,9 @@ OutboxScore read_outbox(const Row& s) {
   return o;
 }
 
-class SqliteLtiStore final : public LtiStore {
+class SqlLtiStore final : public LtiStore {
  public:
-  SqliteLtiStore(Connection& writer, Connection& reader) : writer_(writer), reader_(reader) {}
+  SqlLtiStore(Connection& writer, Connection& reader) : writer_(writer), reader_(reader) {}
 
   std::int64_t create_platform(const LtiPlatform& p) override {
     return guarded("create_platform", [&] {
@@ -78,12 +78,12 @@ class SqliteLtiStore final : public LtiStore {
             "VALUES (?, ?, ?, ?, ?, ?, ?)",
             p.name, p.issuer, p.client_id, p.auth_endpoint, p.token_endpoint, p.jwks_url, p.created_at_ms);
       } catch (const Error& e) {
-        if (e.code() == SQLITE_CONSTRAINT_UNIQUE)
+        if (e.failure() == Failure::unique)
           throw StoreError("a platform with this issuer and client id is already registered");
         throw;
       }
       for (const auto& d : p.deployment_ids)
-        db->run("INSERT OR IGNORE INTO lti_deployments (platform_id, deployment_id) VALUES (?, ?)", id, d);
+        db->run("INSERT INTO lti_deployments (platform_id, deployment_id) VALUES (?, ?) ON CONFLICT DO NOTHING", id, d);
       tx.commit();
       return id;
     });
@@ -122,7 +122,7 @@ class SqliteLtiStore final : public LtiStore {
       Transaction tx(*db);
       db->run("DELETE FROM lti_deployments WHERE platform_id = ?", platform_id);
       for (const auto& d : ids)
-        db->run("INSERT OR IGNORE INTO lti_deployments (platform_id, deployment_id) VALUES (?, ?)", platform_id, d);
+        db->run("INSERT INTO lti_deployments (platform_id, deployment_id) VALUES (?, ?) ON CONFLICT DO NOTHING", platform_id, d);
       tx.commit();
     });
   }
@@ -246,7 +246,8 @@ class SqliteLtiStore final : public LtiStore {
 
   void save_line_item(std::int64_t assignment_id, std::int64_t platform_id, const std::string& url) override {
     guarded("save_line_item", [&] {
-      writer_.lock()->run("INSERT OR REPLACE INTO lti_line_items (assignment_id, platform_id, lineitem_url) VALUES (?, ?, ?)",
+      writer_.lock()->run("INSERT INTO lti_line_items (assignment_id, platform_id, lineitem_url) VALUES (?, ?, ?) "
+                          "ON CONFLICT (assignment_id, platform_id) DO UPDATE SET lineitem_url = excluded.lineitem_url",
                           assignment_id, platform_id, url);
     });
   }
@@ -411,8 +412,8 @@ class SqliteLtiStore final : public LtiStore {
           "lineitems_url) VALUES (?, ?, ?, ?, ?, ?, ?, ?) "
           "ON CONFLICT (platform_id, context_id) DO UPDATE SET deployment_id = excluded.deployment_id, "
           "title = excluded.title, label = excluded.label, "
-          "memberships_url = coalesce(excluded.memberships_url, memberships_url), "
-          "lineitems_url = coalesce(excluded.lineitems_url, lineitems_url)",
+          "memberships_url = coalesce(excluded.memberships_url, lti_contexts.memberships_url), "
+          "lineitems_url = coalesce(excluded.lineitems_url, lti_contexts.lineitems_url)",
           c.platform_id, c.context_id, c.deployment_id, c.course_id, c.title, c.label, c.memberships_url,
           c.lineitems_url);
     });
@@ -431,7 +432,7 @@ class SqliteLtiStore final : public LtiStore {
 }  // namespace
 
 std::unique_ptr<LtiStore> make_lti_store(Connection& writer, Connection& reader) {
-  return std::make_unique<SqliteLtiStore>(writer, reader);
+  return std::make_unique<SqlLtiStore>(writer, reader);
 }
 
-}  // namespace maglev::server::sqlite
+}  // namespace maglev::server::sql

@@ -1,5 +1,5 @@
-// The migration runner of the SQLite store (sqlite_migrations.h) and latest_migration (store.h).
-#include "sqlite_migrations.h"
+// The migration runner of the SQL store (sql_migrations.h) and latest_migration (store.h).
+#include "sql_migrations.h"
 
 #include <fstream>
 #include <map>
@@ -10,7 +10,7 @@
 
 namespace maglev::server {
 
-namespace sqlite {
+namespace sql {
 namespace {
 
 std::string read_file(const std::filesystem::path& path) {
@@ -57,15 +57,13 @@ std::vector<Migration> list_migrations(const std::filesystem::path& dir) {
   return out;
 }
 
-int user_version(Database& db) {
-  const auto version = db.one<std::int64_t>("PRAGMA user_version");
-  if (!version) throw StoreError("PRAGMA user_version returned nothing");
-  return static_cast<int>(*version);
+std::filesystem::path migrations_of(const std::filesystem::path& dir, Dialect dialect) {
+  return dialect == Dialect::postgresql ? dir / "postgresql" : dir;
 }
 
 int check_version(Database& db, const std::vector<Migration>& migrations) {
   const int code_version = migrations.empty() ? 0 : migrations.back().number;
-  const int version = user_version(db);
+  const int version = db.schema_version();
   if (version > code_version) {
     throw StoreError("database schema version " + std::to_string(version) +
                      " is newer than this maglev-lab (" + std::to_string(code_version) +
@@ -81,18 +79,17 @@ void migrate(Database& db, const std::vector<Migration>& migrations) {
     const std::string script = read_file(m.path);
     Transaction tx(db, Transaction::Kind::immediate);
     // Another process may have applied it while this one waited for the write lock.
-    if (user_version(db) >= m.number) continue;
+    if (db.schema_version() >= m.number) continue;
     db.exec(script, "migration '" + m.path.string() + "' failed and was rolled back");
-    db.exec("PRAGMA user_version = " + std::to_string(m.number),
-            "setting user_version after migration '" + m.path.string() + "'");
+    db.set_schema_version(m.number);
     tx.commit();
   }
 }
 
-}  // namespace sqlite
+}  // namespace sql
 
 int latest_migration(const std::filesystem::path& migrations_dir) {
-  const auto migrations = sqlite::list_migrations(migrations_dir);
+  const auto migrations = sql::list_migrations(migrations_dir);
   return migrations.empty() ? 0 : migrations.back().number;
 }
 

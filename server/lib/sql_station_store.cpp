@@ -1,9 +1,9 @@
-// The SQLite implementation of StationStore (station_store.h) on SqliteStore's connections
+// The SQL implementation (SQLite and PostgreSQL) of StationStore (station_store.h) on SqlStore's connections
 // (migrations/0006_rig_stations.sql).
 #include "maglev/server/station_store.h"
 
-#include "sqlite.h"
-#include "sqlite_store.h"
+#include "sql.h"
+#include "sql_store.h"
 
 #include <algorithm>
 
@@ -17,7 +17,7 @@ std::string check_station_name(const std::string& name) {
   return "";
 }
 
-namespace sqlite {
+namespace sql {
 namespace {
 
 constexpr const char* station_select =
@@ -34,9 +34,9 @@ RigStation read_station(const Row& r) {
   return s;
 }
 
-class SqliteStationStore final : public StationStore {
+class SqlStationStore final : public StationStore {
  public:
-  SqliteStationStore(Connection& writer, Connection& reader) : writer_(writer), reader_(reader) {}
+  SqlStationStore(Connection& writer, Connection& reader) : writer_(writer), reader_(reader) {}
 
   std::int64_t create_station(const std::string& name, const std::string& token_hash, std::int64_t now_ms) override {
     return guarded("create_station", [&] {
@@ -86,8 +86,8 @@ class SqliteStationStore final : public StationStore {
 }  // namespace
 
 std::unique_ptr<StationStore> make_station_store(Connection& writer, Connection& reader) {
-  return std::make_unique<SqliteStationStore>(writer, reader);
+  return std::make_unique<SqlStationStore>(writer, reader);
 }
 
-}  // namespace sqlite
+}  // namespace sql
 }  // namespace maglev::server

@@ -1,11 +1,15 @@
-// The SQLite implementation of Store (store.h) for users, tokens and runs: SqliteStore with one
-// write and one read connection, each behind its own mutex (one shared connection for
-// ":memory:"), written with the wrappers and query helper of sqlite.h. The migrations are
-// applied by sqlite_migrations.cpp, the courses kept by sqlite_course_store.cpp.
-// Schema, blob layout, durability and backup: docs/storage.md.
+// Store (store.h) for users, tokens and runs on either engine: SqlStore with one write and one
+// read connection, each behind its own mutex (one shared connection for SQLite's ":memory:"),
+// written with the query layer of sql.h, and the two ways to open it: open_sqlite_store (WAL,
+// pragmas, the online backup and the integrity check) and open_postgresql_store (libpq,
+// postgres.h). The migrations are applied by sql_migrations.cpp, the courses kept by
+// sql_course_store.cpp. Schema, blob layout, durability and backup: docs/storage.md; the
+// PostgreSQL path: docs/scale-out.md.
+#include "postgres.h"
+#include "sql.h"
+#include "sql_migrations.h"
+#include "sql_store.h"
 #include "sqlite.h"
-#include "sqlite_migrations.h"
-#include "sqlite_store.h"
 
 #include <sodium.h>
 
@@ -44,11 +48,13 @@ std::optional<Role> parse_role(std::string_view text) {
 
 namespace {
 
-using sqlite::Connection;
-using sqlite::Database;
-using sqlite::guarded;
-using sqlite::Row;
-using sqlite::Transaction;
+using sql::Connection;
+using sql::Database;
+using sql::Dialect;
+using sql::Failure;
+using sql::guarded;
+using sql::Row;
+using sql::Transaction;
 
 // Metrics with a sort column metric_<name> in runs (migrations/0001_initial.sql).
 constexpr std::array<const char*, 15> metric_names = {
@@ -143,9 +149,9 @@ const std::string& finish_run_sql() {
 
 }  // namespace
 
-namespace sqlite {
+namespace sql {
 
-ListRunsSql list_runs_sql(const RunQuery& q) {
+ListRunsSql list_runs_sql(const RunQuery& q, Dialect dialect) {
   // The sort key maps to a fixed column name: no text of the query reaches the SQL.
   std::string column;
   bool nullable = false;
@@ -171,11 +177,13 @@ ListRunsSql list_runs_sql(const RunQuery& q) {
 
   // The page walks the index of (owner_id,) sort key and stops after limit + offset rows: the
   // other filters are made residual with a unary + (which keeps SQLite from choosing their
-  // index and then sorting every match). The count may use any index.
+  // index and then sorting every match). The count may use any index. PostgreSQL plans with
+  // statistics and has no unary + on text: there the filters stay plain.
   ListRunsSql out;
   std::string where_count, where_page;
   auto add = [&](const char* sql_column, const char* op, QueryValue value) {
-    const bool indexable = std::string_view(sql_column) == "r.owner_id" || column == sql_column;
+    const bool indexable = dialect != Dialect::sqlite || std::string_view(sql_column) == "r.owner_id" ||
+                           column == sql_column;
     where_count += where_count.empty() ? " WHERE " : " AND ";
     where_page += where_page.empty() ? " WHERE " : " AND ";
     where_count += std::string(sql_column) + op;
@@ -209,48 +217,71 @@ ListRunsSql list_runs_sql(const RunQuery& q) {
   return out;
 }
 
-}  // namespace sqlite
+}  // namespace sql
 
 // ---------------------------------------------------------------------------------------------
 // The store
 
 namespace {
 
-class SqliteStore final : public Store {
+// The store's two connections, opened, set up and migrated (the same one twice for SQLite's
+// ":memory:").
+struct Connections {
+  std::shared_ptr<Connection> writer, reader;
+};
+
+constexpr int busy_timeout_ms = 5000;
+// 16 MiB of page cache per SQLite connection (the default is 2 MiB): the runs table has an
+// index per sort key, and index pages that stay cached keep inserts and sorted walks cheap.
+constexpr const char* cache_size_pragma = "PRAGMA cache_size = -16384";
+
+Connections open_sqlite(const std::string& name, const std::vector<sql::Migration>& migrations) {
+  const bool memory = name == ":memory:";
+  Connections c;
+  auto w = std::make_unique<sqlite::Database>(name, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX);
+  sqlite3_busy_timeout(w->get(), busy_timeout_ms);
+  w->exec("PRAGMA foreign_keys = ON", "enabling foreign keys");
+  // Refuse a newer database before changing anything in it (journal mode included).
+  sql::check_version(*w, migrations);
+  if (!memory) {
+    auto s = w->prepare("PRAGMA journal_mode = WAL");
+    const std::string mode = s.step() ? s.text(0) : std::string("unknown");
+    if (mode != "wal") throw StoreError("cannot switch to WAL mode (the journal mode stays " + in_quotes(mode) + ")");
+  }
+  w->exec("PRAGMA synchronous = NORMAL", "setting synchronous = NORMAL");
+  w->exec(cache_size_pragma, "setting the page cache size");
+  sql::migrate(*w, migrations);
+  c.writer = std::make_shared<Connection>(std::move(w));
+  if (memory) {
+    c.reader = c.writer;  // a ":memory:" database exists in one connection only
+    return c;
+  }
+  auto r = std::make_unique<sqlite::Database>(name, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX);
+  sqlite3_busy_timeout(r->get(), busy_timeout_ms);
+  r->exec("PRAGMA query_only = ON", "making the read connection read-only");
+  r->exec(cache_size_pragma, "setting the page cache size");
+  c.reader = std::make_shared<Connection>(std::move(r));
+  return c;
+}
+
+Connections open_postgresql(const std::string& url, const std::vector<sql::Migration>& migrations) {
+  Connections c;
+  auto w = std::make_unique<postgres::Database>(url);
+  sql::migrate(*w, migrations);
+  c.writer = std::make_shared<Connection>(std::move(w));
+  auto r = std::make_unique<postgres::Database>(url);
+  r->exec("SET default_transaction_read_only = on", "making the read connection read-only");
+  c.reader = std::make_shared<Connection>(std::move(r));
+  return c;
+}
+
+class SqlStore final : public Store {
  public:
-  SqliteStore(const std::filesystem::path& path, const std::vector<sqlite::Migration>& migrations) {
-    const std::string name = path.string();
-    const bool memory = name == ":memory:";
-    writer_ = std::make_shared<Connection>(
-        name, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX);
-    {
-      auto w = writer_->lock();
-      sqlite3_busy_timeout(w->get(), busy_timeout_ms);
-      w->exec("PRAGMA foreign_keys = ON", "enabling foreign keys");
-      // Refuse a newer database before changing anything in it (journal mode included).
-      sqlite::check_version(*w, migrations);
-      if (!memory) {
-        auto s = w->prepare("PRAGMA journal_mode = WAL");
-        const std::string mode = s.step() ? s.text(0) : std::string("unknown");
-        if (mode != "wal")
-          throw StoreError("cannot switch to WAL mode (the journal mode stays " + in_quotes(mode) + ")");
-      }
-      w->exec("PRAGMA synchronous = NORMAL", "setting synchronous = NORMAL");
-      w->exec(cache_size_pragma, "setting the page cache size");
-      sqlite::migrate(*w, migrations);
-    }
-    if (memory) {
-      reader_ = writer_;  // a ":memory:" database exists in one connection only
-    } else {
-      reader_ = std::make_shared<Connection>(name, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX);
-      auto r = reader_->lock();
-      sqlite3_busy_timeout(r->get(), busy_timeout_ms);
-      r->exec("PRAGMA query_only = ON", "making the read connection read-only");
-      r->exec(cache_size_pragma, "setting the page cache size");
-    }
-    courses_ = sqlite::make_course_store(*writer_, *reader_);
-    lti_ = sqlite::make_lti_store(*writer_, *reader_);
-    stations_ = sqlite::make_station_store(*writer_, *reader_);
+  SqlStore(Connections connections, Dialect dialect)
+      : writer_(std::move(connections.writer)), reader_(std::move(connections.reader)), dialect_(dialect) {
+    courses_ = sql::make_course_store(*writer_, *reader_);
+    lti_ = sql::make_lti_store(*writer_, *reader_);
+    stations_ = sql::make_station_store(*writer_, *reader_);
   }
 
   CourseStore& courses() override { return *courses_; }
@@ -267,8 +298,8 @@ class SqliteStore final : public Store {
       try {
         return db->insert("INSERT INTO users (username, role, password_hash, created_at_ms) VALUES (?, ?, ?, ?)",
                           username, to_string(role), password_hash, now_ms);
-      } catch (const sqlite::Error& e) {
-        if (e.code() == SQLITE_CONSTRAINT_UNIQUE) throw StoreError("a user of that name already exists");
+      } catch (const sql::Error& e) {
+        if (e.failure() == Failure::unique) throw StoreError("a user of that name already exists");
         throw;
       }
     });
@@ -315,9 +346,9 @@ class SqliteStore final : public Store {
         return db->insert(
             "INSERT INTO tokens (hash, user_id, kind, created_at_ms, expires_at_ms) VALUES (?, ?, ?, ?, ?)",
             token_hash, token.user_id, token.kind, token.created_at_ms, token.expires_at_ms);
-      } catch (const sqlite::Error& e) {
-        if (e.code() == SQLITE_CONSTRAINT_UNIQUE) throw StoreError("a token with that hash exists");
-        if (e.code() == SQLITE_CONSTRAINT_FOREIGNKEY) throw StoreError("no such user");
+      } catch (const sql::Error& e) {
+        if (e.failure() == Failure::unique) throw StoreError("a token with that hash exists");
+        if (e.failure() == Failure::foreign_key) throw StoreError("no such user");
         throw;
       }
     });
@@ -359,8 +390,8 @@ class SqliteStore final : public Store {
   int trim_tokens(std::int64_t user_id, const std::string& kind, std::int64_t keep, std::int64_t now_ms) override {
     return guarded("trim_tokens of user " + std::to_string(user_id), [&] {
       return writer_->lock()->run(
-          "DELETE FROM tokens WHERE id IN (SELECT id FROM tokens WHERE user_id = ? AND kind = ? AND expires_at_ms > ? "
-          "ORDER BY id DESC LIMIT -1 OFFSET ?)",
+          "DELETE FROM tokens WHERE user_id = ?1 AND kind = ?2 AND expires_at_ms > ?3 AND id NOT IN "
+          "(SELECT id FROM tokens WHERE user_id = ?1 AND kind = ?2 AND expires_at_ms > ?3 ORDER BY id DESC LIMIT ?4)",
           user_id, kind, now_ms, std::max<std::int64_t>(0, keep));
     });
   }
@@ -379,7 +410,7 @@ class SqliteStore final : public Store {
       Transaction tx(*db);
       size_t i = 0;
       for (; i < jobs.size(); ++i) {
-        sqlite::Savepoint job(*db, "job");
+        sql::Savepoint job(*db, "job");
         try {
           jobs[i](*this);
           job.release();
@@ -431,8 +462,8 @@ class SqliteStore final : public Store {
             start.owner_id, document, start.preset, start.controller_type, start.rig, start.sample_time_s,
             start.samples_planned, columns, static_cast<std::int64_t>(start.columns.size()), start.started_at_ms,
             start.software_version, static_cast<std::int64_t>(document.size()));
-      } catch (const sqlite::Error& e) {
-        if (e.code() == SQLITE_CONSTRAINT_FOREIGNKEY) throw StoreError("no such user");
+      } catch (const sql::Error& e) {
+        if (e.failure() == Failure::foreign_key) throw StoreError("no such user");
         throw;
       }
     });
@@ -466,7 +497,7 @@ class SqliteStore final : public Store {
       }
       db->run("INSERT INTO trace_chunks (run_id, chunk_index, first_sample, sample_count, data) "
               "VALUES (?, ?, ?, ?, ?)",
-              run_id, index, chunk.first_sample, chunk.sample_count, sqlite::Blob(chunk.data));
+              run_id, index, chunk.first_sample, chunk.sample_count, sql::Blob(chunk.data));
       db->run("UPDATE runs SET stored_bytes = stored_bytes + ? WHERE id = ?",
               static_cast<std::int64_t>(chunk.data.size()), run_id);
       tx.commit();
@@ -510,7 +541,7 @@ class SqliteStore final : public Store {
       }
       auto db = writer_->lock();
       if (db->run(finish_run_sql(), finish.outcome, finish.reason, metrics_text, finish.samples_done,
-                  finish.late_ticks, finish.ended_at_ms, sqlite::spread(metric_values), run_id) == 0)
+                  finish.late_ticks, finish.ended_at_ms, sql::spread(metric_values), run_id) == 0)
         throw_not_running(*db, run_id);
     });
   }
@@ -521,7 +552,7 @@ class SqliteStore final : public Store {
           "UPDATE runs SET outcome = 'aborted', reason = ?, ended_at_ms = ?, samples_done = "
           "(SELECT coalesce(sum(c.sample_count), 0) FROM trace_chunks c WHERE c.run_id = runs.id) "
           // a rig station's run (its rig is rig@station) is ended by the station's upload
-          "WHERE outcome = 'running' AND instr(rig, '@') = 0",
+          "WHERE outcome = 'running' AND rig NOT LIKE '%@%'",
           reason, now_ms);
     });
   }
@@ -531,14 +562,14 @@ class SqliteStore final : public Store {
       if (query.limit < 1 || query.limit > 1000)
         throw StoreError("limit " + std::to_string(query.limit) + " is not in 1..1000");
       if (query.offset < 0) throw StoreError("offset " + std::to_string(query.offset) + " is negative");
-      const sqlite::ListRunsSql sql = sqlite::list_runs_sql(query);
+      const sql::ListRunsSql sql = sql::list_runs_sql(query, dialect_);
       auto db = reader_->lock();
       Transaction tx(*db, Transaction::Kind::deferred);  // count and page from one snapshot
       RunPage page;
       // Text built per query: prepared afresh rather than cached.
-      page.total = db->prepare(sql.count).bind_all(sqlite::spread(sql.parameters)).row<std::int64_t>();
+      page.total = db->prepare(sql.count).bind_all(sql::spread(sql.parameters)).row<std::int64_t>();
       page.runs = db->prepare(sql.page)
-                      .bind_all(sqlite::spread(sql.parameters), query.limit, query.offset)
+                      .bind_all(sql::spread(sql.parameters), query.limit, query.offset)
                       .all(read_summary);
       tx.commit();
       return page;
@@ -617,8 +648,10 @@ class SqliteStore final : public Store {
       if (value.size() != bytes) {
         value.resize(bytes);
         randombytes_buf(value.data(), bytes);
-        db->run("INSERT OR REPLACE INTO server_secrets (name, value) VALUES (?, ?)", name,
-                sqlite::Blob(reinterpret_cast<const unsigned char*>(value.data()), bytes));
+        db->run("INSERT INTO server_secrets (name, value) VALUES (?, ?) "
+                "ON CONFLICT (name) DO UPDATE SET value = excluded.value",
+                name,
+                sql::Blob(reinterpret_cast<const unsigned char*>(value.data()), bytes));
       }
       tx.commit();
       return value;
@@ -629,17 +662,18 @@ class SqliteStore final : public Store {
 
   void backup_to(const std::filesystem::path& destination) override {
     guarded("backup_to '" + destination.string() + "'", [&] {
+      if (dialect_ != Dialect::sqlite) throw StoreError(not_sqlite("backup", "pg_dump"));
       if (std::filesystem::exists(destination)) throw StoreError("the file exists already");
       // Written under a temporary name and renamed when complete: a backup file is never partial.
       std::filesystem::path partial = destination;
       partial += ".partial";
       std::filesystem::remove(partial);
       {
-        Database target(partial.string(), SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX);
+        sqlite::Database target(partial.string(), SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX);
         sqlite3_backup* backup = nullptr;
         {
           const auto source = writer_->lock();
-          backup = sqlite3_backup_init(target.get(), "main", source->get(), "main");
+          backup = sqlite3_backup_init(target.get(), "main", dynamic_cast<sqlite::Database&>(*source).get(), "main");
           if (backup == nullptr) sqlite::fail(target.get(), "starting the backup");
         }
         // sqlite3_backup_finish touches the source connection: under its mutex, even on errors.
@@ -677,6 +711,7 @@ class SqliteStore final : public Store {
 
   std::string integrity_check() override {
     return guarded("integrity_check", [&] {
+      if (dialect_ != Dialect::sqlite) throw StoreError(not_sqlite("the integrity check", "pg_dump and PostgreSQL's amcheck"));
       std::string out;
       reader_->lock()->each("PRAGMA integrity_check", [&](const Row& s) {
         if (!out.empty()) out += '\n';
@@ -687,15 +722,16 @@ class SqliteStore final : public Store {
   }
 
   int schema_version() override {
-    return guarded("schema_version", [&] { return sqlite::user_version(*reader_->lock()); });
+    return guarded("schema_version", [&] { return reader_->lock()->schema_version(); });
   }
 
  private:
-  static constexpr int busy_timeout_ms = 5000;
   static constexpr int backup_pages_per_step = 256;
-  // 16 MiB of page cache per connection (the default is 2 MiB): the runs table has an index
-  // per sort key, and index pages that stay cached keep inserts and sorted walks cheap.
-  static constexpr const char* cache_size_pragma = "PRAGMA cache_size = -16384";
+
+  static std::string not_sqlite(const std::string& what, const std::string& instead) {
+    return what + " is the SQLite store's: this store is on PostgreSQL, use " + instead +
+           " (docs/scale-out.md)";
+  }
 
   // The column count of a running run; throws when the run is absent or finished. Under the
   // write lock.
@@ -717,6 +753,7 @@ class SqliteStore final : public Store {
   std::unique_ptr<CourseStore> courses_;   // uses both connections: destroyed first
   std::unique_ptr<LtiStore> lti_;          // likewise
   std::unique_ptr<StationStore> stations_;  // likewise
+  Dialect dialect_;
 };
 
 }  // namespace
@@ -724,9 +761,29 @@ class SqliteStore final : public Store {
 std::unique_ptr<Store> open_sqlite_store(const std::filesystem::path& path,
                                          const std::filesystem::path& migrations_dir) {
   return guarded("opening store '" + path.string() + "'", [&]() -> std::unique_ptr<Store> {
-    const auto migrations = sqlite::list_migrations(migrations_dir);
-    return std::make_unique<SqliteStore>(path, migrations);
+    const auto migrations = sql::list_migrations(sql::migrations_of(migrations_dir, Dialect::sqlite));
+    return std::make_unique<SqlStore>(open_sqlite(path.string(), migrations), Dialect::sqlite);
   });
+}
+
+std::unique_ptr<Store> open_postgresql_store(const std::string& url, const std::filesystem::path& migrations_dir) {
+  return guarded("opening store " + postgres::redacted(url), [&]() -> std::unique_ptr<Store> {
+    const auto migrations = sql::list_migrations(sql::migrations_of(migrations_dir, Dialect::postgresql));
+    return std::make_unique<SqlStore>(open_postgresql(url, migrations), Dialect::postgresql);
+  });
+}
+
+bool is_postgresql_url(std::string_view database) {
+  return database.starts_with("postgresql://") || database.starts_with("postgres://");
+}
+
+std::string describe_database(const std::string& database) {
+  return is_postgresql_url(database) ? postgres::redacted(database) : "'" + database + "'";
+}
+
+std::unique_ptr<Store> open_store(const std::string& database, const std::filesystem::path& migrations_dir) {
+  if (is_postgresql_url(database)) return open_postgresql_store(database, migrations_dir);
+  return open_sqlite_store(database, migrations_dir);
 }
 
 }  // namespace maglev::server
