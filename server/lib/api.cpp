@@ -326,6 +326,63 @@ void App::check_cross_site(const Call& call) const {
   // Neither header: not a browser (curl, a grading script); nothing to defend against.
 }
 
+void App::set_cluster(ClusterMember* cluster) { lab_->cluster = cluster; }
+ClusterMember* App::cluster() { return lab_->cluster; }
+
+namespace {
+
+// The {id} of /api/sessions/{id}[/...]: a session id is hex (new_session_id), so anything else
+// is no session and never costs a look-up.
+std::optional<std::string> session_id_of(std::string_view target) {
+  const auto path = target.substr(0, target.find('?'));
+  constexpr std::string_view prefix = "/api/sessions/";
+  if (path.rfind(prefix, 0) != 0) return std::nullopt;
+  const auto rest = path.substr(prefix.size());
+  const auto id = rest.substr(0, rest.find('/'));
+  if (id.empty() || id.size() > 64) return std::nullopt;
+  for (char c : id)
+    if (!std::isxdigit(static_cast<unsigned char>(c))) return std::nullopt;
+  return std::string(id);
+}
+
+}  // namespace
+
+std::optional<InternalAddress> App::proxy_target(const Request& req) {
+  if (!lab_->cluster || req.find(kHopHeader) != req.end()) return std::nullopt;
+  const auto id = session_id_of(std::string_view(req.target().data(), req.target().size()));
+  if (!id || lab_->sessions.find(*id)) return std::nullopt;
+  try {
+    const auto held = lab_->cluster->held_elsewhere(*id);
+    if (!held) return std::nullopt;
+    return parse_internal_url(held->internal_url);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "maglev-lab: cannot look up session %s: %s\n", id->c_str(), config::excerpt(e.what(), 400).c_str());
+    return std::nullopt;   // answered here: 404 or the ended session
+  }
+}
+
+std::optional<std::string> App::ended_stream(const Request& req, const RequestContext& ctx) {
+  try {
+    const std::string_view target(req.target().data(), req.target().size());
+    const auto id = session_id_of(target);
+    if (!id || target.substr(0, target.find('?')) != "/api/sessions/" + *id + "/stream") return std::nullopt;
+    const ClientInfo client = client_of(req, ctx);
+    if (auto it = req.find(http::field::origin); it != req.end() && !origin_allowed(req, client, it->value()))
+      return std::nullopt;
+    Call call{req, ctx, client, {}, {}, std::nullopt, nullptr, false, 0, ""};
+    authenticate(call);
+    if (!call.user) return std::nullopt;
+    const auto ended = lab_->store.cluster().ended_session(*id);
+    if (!ended || !may_read_data_of(lab_->store, *call.user, ended->owner_id)) return std::nullopt;
+    const nlohmann::json event = {{"event", "stopped"},   {"sample", ended->samples_done}, {"outcome", ended->outcome},
+                                  {"reason", ended->reason}, {"metrics", nullptr},          {"run_id", ended->run_id}};
+    return config::safe_dump({{"type", "events"}, {"events", nlohmann::json::array({event})}});
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "maglev-lab: error answering an ended stream: %s\n", config::excerpt(e.what(), 400).c_str());
+    return std::nullopt;
+  }
+}
+
 std::shared_ptr<LabSession> App::authorize_stream(const Request& req, const RequestContext& ctx, Response* refusal) {
   auto refuse = [&](HttpError e) {
     *refusal = error_response(req, e);

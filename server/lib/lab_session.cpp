@@ -3,6 +3,7 @@
 
 #include "maglev/config/json_text.h"
 #include "maglev/control/version.h"
+#include "maglev/server/cluster_store.h"
 #include "maglev/server/frame_codec.h"
 #include "maglev/server/wall_clock.h"
 
@@ -526,6 +527,13 @@ void LabSession::finish(SessionState state, const std::string& reason) {
     job.run_id = run_id_;
     job.bytes = 1024;
     job.run = [run_id = run_id_, f](Store& st) { st.finish_run(run_id, f); };
+    ctx_.writer.enqueue(std::move(job));
+  }
+  {
+    // It no longer counts against its owner's live sessions on the lab's servers.
+    StoreWriter::Job job;
+    job.bytes = 128;
+    job.run = [id = id_, at = unix_ms()](Store& st) { st.cluster().end_live_session(id, at); };
     ctx_.writer.enqueue(std::move(job));
   }
   add_event({{"event", "stopped"},

@@ -1,6 +1,8 @@
 // `maglev-lab serve` options: defaults < config file < environment < command line.
 #include "maglev/server/options.h"
 
+#include "maglev/server/cluster.h"
+
 #include "maglev/config/json_text.h"
 #include "maglev/server/client_address.h"
 
@@ -87,6 +89,9 @@ const std::vector<Field>& fields() {
       STR_FIELD(database, "SQLite database file (created with its folder when absent), or a PostgreSQL database postgresql://user[:password]@host[:port]/db (docs/scale-out.md)"),
       STR_FIELD(web_root, "folder of the built front end served at / (web/dist)"),
       STR_FIELD(migrations, "folder of the numbered SQL migrations applied at start"),
+      STR_FIELD(server_id, "this server's name among the servers of one database (empty: the host name and a random suffix, new at every start)"),
+      STR_FIELD(internal_url, "where the other lab servers of the database reach this one, http://host:port (empty: http://address:port); they proxy its sessions' requests and streams there"),
+      REAL_FIELD(lease_s, 0.2, 3600.0, "this server's lease, s: renewed every third of it; a server that stops renewing is dead to the others after it (its live runs end aborted)"),
       INT_FIELD(threads, 1, 64, "network threads (HTTP and WebSocket)"),
       INT_FIELD(handler_threads, 1, 64, "threads answering HTTP requests (password hashing, SQLite writes, replays), off the network threads"),
       INT_FIELD(scheduler_threads, 1, 64, "threads running the real-time session loops"),
@@ -170,6 +175,11 @@ void check(const ServerOptions& o) {
   }
   if (o.max_target_bytes > o.max_header_bytes)
     throw OptionsError("option max_target_bytes must not exceed max_header_bytes");
+  if (const std::string why = check_server_id(o.server_id); !o.server_id.empty() && !why.empty())
+    throw OptionsError("option server_id = '" + config::excerpt(o.server_id) + "': " + why);
+  if (!o.internal_url.empty() && !parse_internal_url(o.internal_url))
+    throw OptionsError("option internal_url = '" + config::excerpt(o.internal_url) +
+                       "': must be http://host:port (the address the other servers reach this one at)");
 }
 
 }  // namespace

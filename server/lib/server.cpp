@@ -7,6 +7,8 @@
 
 #include "maglev/config/json_text.h"
 
+#include "maglev/server/cluster.h"
+#include "session_proxy.h"
 #include "maglev/server/rig_manager.h"
 
 #include "maglev/server/grading_jobs.h"
@@ -436,9 +438,31 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       std::make_shared<StationSocket>(stream_.release_socket(), app_, station, ticket_)->run(std::move(req));
       return;
     }
+    // A session another live server holds: its requests and streams go there (session_proxy.h).
+    if (auto to = app_.proxy_target(req)) {
+      stream_.expires_never();
+      if (websocket::is_upgrade(req)) {
+        app_.metrics().observe_request("GET", "/api/sessions/{id}/stream (proxied)", 101, 0.0);
+        proxy_stream(stream_.release_socket(), std::move(req), *to, peer_, app_, handlers_, app_.options().lease_s);
+        return;
+      }
+      net::post(handlers_, [self = shared_from_this(), req = std::move(req), to = *to]() mutable {
+        auto answer = std::make_shared<Response>(proxy_request(req, to, self->peer_, std::chrono::seconds(30)));
+        net::post(self->stream_.get_executor(), [self, answer]() mutable { self->send(std::move(*answer)); });
+      });
+      return;
+    }
     if (websocket::is_upgrade(req)) {
       Response refusal;
       auto session = app_.authorize_stream(req, RequestContext{peer_}, &refusal);
+      if (!session && refusal.result() == http::status::not_found) {
+        // Ended (here, or on a server since gone): the viewer learns how, and the stream closes.
+        if (auto ended = app_.ended_stream(req, RequestContext{peer_})) {
+          stream_.expires_never();
+          send_ended_stream(stream_.release_socket(), std::move(req), *ended, app_);
+          return;
+        }
+      }
       if (!session) {
         refusal.keep_alive(false);
         app_.metrics().observe_request("GET", "/api/sessions/{id}/stream", static_cast<int>(refusal.result_int()), 0.0);
@@ -648,6 +672,7 @@ class Listener : public std::enable_shared_from_this<Listener> {
 struct LabServer::Impl {
   ServerOptions options;
   std::unique_ptr<Store> store;
+  std::unique_ptr<ClusterMember> cluster;      // after the store: deregisters before it closes
   std::unique_ptr<GradingJobs> grading_jobs;   // after the store: stopped before it closes
   ServerMetrics metrics;
   std::unique_ptr<SessionManager> sessions;
@@ -668,6 +693,7 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
     : impl_(std::make_unique<Impl>()) {
   auto& m = *impl_;
   m.options = options;
+  if (m.options.server_id.empty()) m.options.server_id = generate_server_id();
   // Every connection is a file descriptor: take what the hard limit allows, and say so when it
   // is below max_connections (connections past the descriptors are then refused by accept).
   if (rlimit rl{}; getrlimit(RLIMIT_NOFILE, &rl) == 0) {
@@ -686,10 +712,12 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
     if (options.database != ":memory:" && db.has_parent_path()) std::filesystem::create_directories(db.parent_path());
   }
   m.store = open_store(options.database, options.migrations);
-  const auto now = unix_ms();
-  if (int n = m.store->abort_running_runs("the server stopped while the run was live", now); n > 0)
+  // What servers no longer alive left running: on SQLite this server is the only one, so every
+  // earlier one is gone; on PostgreSQL only those whose lease ran out (docs/scale-out.md).
+  m.cluster = std::make_unique<ClusterMember>(*m.store, m.options, log);
+  if (int n = m.cluster->recover(!is_postgresql_url(options.database)); n > 0)
     log("marked " + std::to_string(n) + " run(s) left running by an earlier stop as aborted");
-  m.sessions = std::make_unique<SessionManager>(*m.store, options, m.metrics);
+  m.sessions = std::make_unique<SessionManager>(*m.store, m.options, m.metrics);
   {
     // The rigs of this machine (--rigs) and of the rig stations (docs/rig-station.md).
     std::vector<rig::RigConfig> rigs;
@@ -719,12 +747,26 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
       // the grade is stored; its score is queued again by the next grade or a resend
     }
   });
-  m.grading_jobs->start();
   m.app->set_grading_jobs(m.grading_jobs.get());
   for (const auto& line : m.app->create_demo_accounts()) log(line);
   const auto address = net::ip::make_address(options.address);
   m.listener = std::make_shared<Listener>(m.ioc, tcp::endpoint{address, static_cast<unsigned short>(options.port)},
                                           *m.app, m.handlers);
+  // Registered once its port is known: the other servers proxy to internal_url.
+  {
+    std::string internal = m.options.internal_url;
+    if (internal.empty()) {
+      const std::string host = options.address == "0.0.0.0" || options.address == "::" ? "127.0.0.1" : options.address;
+      internal = "http://" + (host.find(':') != std::string::npos ? "[" + host + "]" : host) + ":" +
+                 std::to_string(m.listener->port());
+    }
+    m.cluster->start(internal);
+    m.app->set_cluster(m.cluster.get());
+    char lease[32];
+    std::snprintf(lease, sizeof lease, "%g", m.options.lease_s);
+    log("server " + m.cluster->id() + " (internal address " + internal + ", lease " + lease + " s)");
+  }
+  m.grading_jobs->start();
   m.handlers_work.emplace(m.handlers.get_executor());
   for (int i = 0; i < options.handler_threads; ++i)
     m.handler_threads.emplace_back([&m, i] {
@@ -744,6 +786,7 @@ LabServer::~LabServer() {
   impl_->sessions->shutdown();
   impl_->grading_jobs.reset();   // its listener queues scores: before the outbox goes
   if (impl_->scores) impl_->scores->stop();
+  if (impl_->cluster) impl_->cluster->stop();   // the sessions ended first: then the row goes
 }
 
 unsigned short LabServer::port() const { return impl_->listener->port(); }

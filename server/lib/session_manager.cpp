@@ -1,6 +1,9 @@
 // The live sessions of the server (session_manager.h).
 #include "maglev/server/session_manager.h"
 
+#include "maglev/server/cluster_store.h"
+#include "maglev/server/domain_error.h"
+#include "maglev/server/wall_clock.h"
 #include "maglev/sim/simulated_rig.h"
 
 #include <sodium.h>
@@ -25,8 +28,16 @@ SessionManager::SessionManager(Store& store, const ServerOptions& options, Serve
     : store_(store), options_(options), metrics_(metrics), admission_(options_),
       writer_(store, metrics, options.writer_nice),
       scheduler_(options_.scheduler_threads, [this](const Scheduled& gone) {
-        std::lock_guard lock(sessions_mutex_);
-        sessions_.erase(gone.id());
+        {
+          std::lock_guard lock(sessions_mutex_);
+          sessions_.erase(gone.id());
+        }
+        // Forgotten here: its row in live_sessions goes too, by the writer (a scheduler thread
+        // never waits for the database).
+        StoreWriter::Job job;
+        job.bytes = 128;
+        job.run = [id = gone.id()](Store& st) { st.cluster().remove_live_session(id); };
+        writer_.enqueue(std::move(job));
       }) {
   init_crypto();
 }
@@ -91,7 +102,31 @@ std::shared_ptr<LabSession> SessionManager::admit(const User& owner, std::shared
     std::string id;
     do id = new_session_id();
     while (sessions_.count(id));
-    const std::int64_t run_id = store_.create_run(s->run_start(owner.id));   // throws StoreError: the lease goes
+    // The per-user limit holds across the servers of the database (cluster_store.h): the
+    // session is recorded as this server's before its run exists. (No server id: a session
+    // manager outside a LabServer, in tests: its sessions are only here.)
+    const bool clustered = !options_.server_id.empty();
+    if (const auto held = clustered ? store_.cluster().add_live_session(id, options_.server_id, owner.id,
+                                                                        options_.max_sessions_per_user, unix_ms())
+                                    : std::nullopt)
+      throw DomainError(ErrorKind::busy, "you already have " + std::to_string(*held) +
+                                             " live sessions on the lab's servers (max_sessions_per_user = " +
+                                             std::to_string(options_.max_sessions_per_user) + "); stop one first");
+    std::int64_t run_id = 0;
+    try {
+      RunStart start = s->run_start(owner.id);
+      start.server_id = options_.server_id;
+      start.session_id = id;
+      run_id = store_.create_run(start);   // throws StoreError: the lease goes
+      if (clustered) store_.cluster().set_live_session_run(id, run_id);
+    } catch (...) {
+      try {
+        if (clustered) store_.cluster().remove_live_session(id);
+      } catch (const std::exception&) {
+        // it counts until its server's row goes; the run was not made
+      }
+      throw;
+    }
     s->admit(std::move(id), owner.id, run_id, std::move(lease), cost.store_bytes);
   }
   // Admitted: the trace is reserved here, on the caller's thread and outside the table's lock.

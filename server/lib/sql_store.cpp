@@ -66,6 +66,12 @@ constexpr std::array<const char*, 15> metric_names = {
 constexpr std::array<const char*, 5> plain_sort_keys = {"started_at", "id", "preset", "outcome",
                                                          "controller_type"};
 
+// NULL for an empty text.
+std::optional<std::string> optional_text(const std::string& s) {
+  if (s.empty()) return std::nullopt;
+  return s;
+}
+
 bool is_final_outcome(std::string_view outcome) {
   return outcome == "completed" || outcome == "stopped" || outcome == "aborted" || outcome == "fault";
 }
@@ -282,11 +288,13 @@ class SqlStore final : public Store {
     courses_ = sql::make_course_store(*writer_, *reader_);
     lti_ = sql::make_lti_store(*writer_, *reader_);
     stations_ = sql::make_station_store(*writer_, *reader_);
+    cluster_ = sql::make_cluster_store(*writer_, *reader_);
   }
 
   CourseStore& courses() override { return *courses_; }
   LtiStore& lti() override { return *lti_; }
   StationStore& stations() override { return *stations_; }
+  ClusterStore& cluster() override { return *cluster_; }
 
   // -- users ----------------------------------------------------------------------------------
 
@@ -457,11 +465,12 @@ class SqlStore final : public Store {
       try {
         return db->insert(
             "INSERT INTO runs (owner_id, document, preset, controller_type, rig, sample_time_s, "
-            "samples_planned, columns, column_count, started_at_ms, software_version, stored_bytes) "
-            "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "samples_planned, columns, column_count, started_at_ms, software_version, stored_bytes, server_id, "
+            "session_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             start.owner_id, document, start.preset, start.controller_type, start.rig, start.sample_time_s,
             start.samples_planned, columns, static_cast<std::int64_t>(start.columns.size()), start.started_at_ms,
-            start.software_version, static_cast<std::int64_t>(document.size()));
+            start.software_version, static_cast<std::int64_t>(document.size()), optional_text(start.server_id),
+            optional_text(start.session_id));
       } catch (const sql::Error& e) {
         if (e.failure() == Failure::foreign_key) throw StoreError("no such user");
         throw;
@@ -753,6 +762,7 @@ class SqlStore final : public Store {
   std::unique_ptr<CourseStore> courses_;   // uses both connections: destroyed first
   std::unique_ptr<LtiStore> lti_;          // likewise
   std::unique_ptr<StationStore> stations_;  // likewise
+  std::unique_ptr<ClusterStore> cluster_;   // likewise
   Dialect dialect_;
 };
 

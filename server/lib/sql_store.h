@@ -5,6 +5,7 @@
 // (open_postgresql_store).
 #pragma once
 
+#include "maglev/server/cluster_store.h"
 #include "maglev/server/course_store.h"
 #include "maglev/server/lti_store.h"
 #include "maglev/server/station_store.h"
@@ -57,5 +58,7 @@ std::unique_ptr<CourseStore> make_course_store(Connection& writer, Connection& r
 // The LTI part (sql_lti_store.cpp) and the stations (sql_station_store.cpp), likewise.
 std::unique_ptr<LtiStore> make_lti_store(Connection& writer, Connection& reader);
 std::unique_ptr<StationStore> make_station_store(Connection& writer, Connection& reader);
+// The servers of the database and their live sessions (sql_cluster_store.cpp), likewise.
+std::unique_ptr<ClusterStore> make_cluster_store(Connection& writer, Connection& reader);
 
 }  // namespace maglev::server::sql

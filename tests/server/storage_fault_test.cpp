@@ -33,6 +33,7 @@ class FaultyStore final : public Store {
   CourseStore& courses() override { return inner_->courses(); }
   LtiStore& lti() override { return inner_->lti(); }
   StationStore& stations() override { return inner_->stations(); }
+  ClusterStore& cluster() override { return inner_->cluster(); }
   std::int64_t create_user(const std::string& u, Role r, const std::string& h, std::int64_t t) override {
     return inner_->create_user(u, r, h, t);
   }

@@ -23,6 +23,8 @@ class LtiTool;
 class ScoreOutbox;
 class RigManager;
 
+class ClusterMember;  // cluster.h
+
 struct Lab {
   Lab(Store& store_, SessionManager& sessions_, const ServerOptions& options_, ServerMetrics& metrics_)
       : store(store_), sessions(sessions_), options(options_), metrics(metrics_) {}
@@ -37,6 +39,7 @@ struct Lab {
   GradingJobs* grading_jobs = nullptr;     // null: jobs stay queued until a runner starts
   LtiTool* lti = nullptr;                  // the LTI 1.3 tool (lti_routes.cpp)
   ScoreOutbox* scores = nullptr;           // scores for the LMSs (null: none are sent)
+  ClusterMember* cluster = nullptr;        // the servers of the database (null: every session is here)
   StationRegistry station_links;           // the rig stations connected now (docs/rig-station.md)
   std::function<void()> platforms_changed; // an LTI platform was registered or removed (the CSP's frame-ancestors)
   FailureThrottle sign_in_throttle;        // failed sign-ins (auth_routes.cpp)

@@ -7,6 +7,7 @@
 
 #include "maglev/server/auth.h"
 #include "maglev/server/client_address.h"
+#include "maglev/server/cluster.h"
 #include "maglev/server/options.h"
 #include "maglev/server/server_metrics.h"
 #include "maglev/server/session_manager.h"
@@ -117,6 +118,18 @@ class App {
   void add_security_headers(Response& response) const;
   // Who sent the request (behind trusted proxies: client_address.h).
   ClientInfo client_of(const Request& request, const RequestContext& context) const;
+
+  // The servers of the database (cluster.h): a request for a session that another live server
+  // holds is proxied there (server.cpp). Without one (tests), every session is here.
+  void set_cluster(ClusterMember* cluster);
+  ClusterMember* cluster();
+  // Where to proxy a request for /api/sessions/{id} or below it: the internal address of the
+  // server that holds the session, when that is another server with a running lease and the
+  // request comes from a client, not from a server (X-Maglev-Hop). nullopt: answered here.
+  std::optional<InternalAddress> proxy_target(const Request& request);
+  // A stream upgrade for a session that has ended (here or on a server since gone): the text
+  // of its final "stopped" event, when the caller may watch the session; nullopt otherwise.
+  std::optional<std::string> ended_stream(const Request& request, const RequestContext& context);
 
   // The physical rigs (null on a server without any): rig routes answer 404 "no physical rig".
   void set_rigs(RigManager* rigs);

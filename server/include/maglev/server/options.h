@@ -21,6 +21,10 @@ struct ServerOptions {
   std::string database = "data/lab.sqlite";
   std::string web_root = "web/dist";
   std::string migrations = "migrations";
+  // Several servers on one PostgreSQL database (docs/scale-out.md):
+  std::string server_id;                   // this server's name in the cluster; empty: host name and a random suffix
+  std::string internal_url;                // where the other servers reach this one; empty: http://address:port
+  double lease_s = 10.0;                   // its lease: dead to the others this long after its last renewal
   int threads = 2;                         // network (HTTP/WebSocket) threads
   int handler_threads = 2;                 // threads answering HTTP requests (hashing, SQLite, replays)
   int scheduler_threads = 1;               // real-time session loops

@@ -60,6 +60,8 @@ struct RunStart {
   std::vector<std::string> columns;    // trace column names, in row order
   std::int64_t started_at_ms = 0;
   std::string software_version;
+  std::string server_id;    // the server whose session runs it (docs/scale-out.md); empty: none
+  std::string session_id;   // that session's id; empty: none
 };
 
 // One live change, recorded at the sample index from which it took effect.
@@ -136,6 +138,7 @@ struct RunPage {
 class CourseStore;   // course_store.h
 class LtiStore;      // lti_store.h
 class StationStore;  // station_store.h
+class ClusterStore;  // cluster_store.h
 
 class Store {
  public:
@@ -145,6 +148,7 @@ class Store {
   virtual CourseStore& courses() = 0;
   virtual LtiStore& lti() = 0;   // the LTI 1.3 tool's platforms, keys, launches (lti_store.h)
   virtual StationStore& stations() = 0;   // the registered rig stations (station_store.h)
+  virtual ClusterStore& cluster() = 0;    // the servers on this database and their sessions (cluster_store.h)
 
   // users
   virtual std::int64_t create_user(const std::string& username, Role role,

@@ -1,0 +1,38 @@
+-- PostgreSQL's migration 0007: the schema of migrations/0007_cluster.sql in PostgreSQL's types (BIGINT,
+-- TEXT COLLATE "C" for SQLite's byte order). Keep the two files of a number equivalent:
+-- tests/server/schema_test.cpp compares the schemas.
+-- 0007_cluster: several lab servers on one database (docs/scale-out.md). Each server holds a
+-- lease it renews; a server whose lease ran out is dead to the others, which end its live runs
+-- as aborted, queue its grading jobs again and forget its sessions. live_sessions says which
+-- server holds each live session (a request for it that reaches another server is proxied
+-- there) and counts a user's live sessions across the cluster. Applied inside one transaction.
+
+CREATE TABLE lab_servers (
+  id               TEXT COLLATE "C"    PRIMARY KEY,           -- chosen at each start: a restart is a new server
+  internal_url     TEXT COLLATE "C"    NOT NULL,              -- where the other servers reach it (http://lab-1:8080)
+  software_version TEXT COLLATE "C"    NOT NULL,
+  started_at_ms    BIGINT NOT NULL,
+  lease_until_ms   BIGINT NOT NULL               -- alive while now < lease_until_ms
+);
+
+CREATE TABLE live_sessions (
+  id            TEXT COLLATE "C"    PRIMARY KEY,              -- the session's id (/api/sessions/{id})
+  server_id     TEXT COLLATE "C"    NOT NULL REFERENCES lab_servers (id) ON DELETE CASCADE,
+  owner_id      BIGINT NOT NULL REFERENCES users (id) ON DELETE CASCADE,
+  run_id        BIGINT,                          -- its run, once created
+  created_at_ms BIGINT NOT NULL,
+  ended_at_ms   BIGINT                           -- NULL while live; the row goes when the server forgets the session
+);
+CREATE INDEX live_sessions_owner ON live_sessions (owner_id);
+CREATE INDEX live_sessions_server ON live_sessions (server_id);
+
+-- The server whose session made a run and the session's id (NULL before this migration, and
+-- for runs no session made): a dead server's runs are found by it, and a viewer that comes
+-- back for an ended session learns how it ended.
+ALTER TABLE runs ADD COLUMN server_id TEXT COLLATE "C";
+ALTER TABLE runs ADD COLUMN session_id TEXT COLLATE "C";
+CREATE INDEX runs_server_running ON runs (server_id) WHERE outcome = 'running';
+CREATE INDEX runs_session ON runs (session_id);
+
+-- The server grading a running job: a dead server's jobs are queued again by the others.
+ALTER TABLE grading_jobs ADD COLUMN server_id TEXT COLLATE "C";
