@@ -59,6 +59,7 @@ if [[ "${1:-build}" == "test" ]]; then
   BUILD_PACKAGES+=(openssl)          # the rig station's wss test makes its certificates with the openssl tool
   BUILD_PACKAGES+=(gcc-avr avr-libc binutils-avr clang-14 libclang-rt-14-dev)  # firmware_build (AVR), rig_decoder_fuzz (libFuzzer)
   BUILD_PACKAGES+=(postgresql-15)    # the store's tests on PostgreSQL: a throwaway cluster (tests/support/pg-cluster)
+  BUILD_PACKAGES+=(nginx)            # several lab servers behind deploy/nginx.conf (cluster_process_test.cpp)
 fi
 
 missing=()

@@ -78,7 +78,7 @@ void GradingJobs::worker() {
   for (;;) {
     std::optional<JobRecord> job;
     try {
-      job = store_.courses().next_queued_job();
+      job = store_.courses().claim_next_job(server_id_);
     } catch (const std::exception& e) {
       if (log_) log_(std::string("grading jobs: ") + e.what());
     }

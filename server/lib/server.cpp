@@ -740,6 +740,7 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
   m.scores->start();
   m.app->set_score_outbox(m.scores.get());
   m.grading_jobs = std::make_unique<GradingJobs>(*m.store, 0, log);
+  m.grading_jobs->set_server_id(m.options.server_id);
   m.grading_jobs->on_graded([scores = m.scores.get()](std::int64_t assignment, std::int64_t student) {
     try {
       scores->enqueue(assignment, student, unix_ms());

@@ -54,7 +54,15 @@ class SqlClusterStore final : public ClusterStore {
   }
 
   void deregister_server(const std::string& id) override {
-    guarded("deregister_server '" + id + "'", [&] { writer_.lock()->run("DELETE FROM lab_servers WHERE id = ?", id); });
+    guarded("deregister_server '" + id + "'", [&] {
+      auto db = writer_.lock();
+      Transaction tx(*db);
+      // A job its runner abandoned at the stop goes back to the queue, for any server.
+      db->run("UPDATE grading_jobs SET status = 'queued', server_id = NULL WHERE status = 'running' AND server_id = ?", id);
+      db->run("DELETE FROM live_sessions WHERE server_id = ?", id);
+      db->run("DELETE FROM lab_servers WHERE id = ?", id);
+      tx.commit();
+    });
   }
 
   std::vector<ServerRecord> servers() override {

@@ -483,6 +483,25 @@ class SqlCourseStore final : public CourseStore {
     });
   }
 
+  std::optional<JobRecord> claim_next_job(const std::string& server_id) override {
+    return guarded("claim_next_job", [&]() -> std::optional<JobRecord> {
+      auto db = writer_.lock();
+      Transaction tx(*db);
+      // Under the write lock already; on PostgreSQL the row lock with SKIP LOCKED also keeps a
+      // claim that ever ran outside it from taking a job another server is claiming.
+      const auto id = db->one<std::int64_t>(
+          db->dialect() == Dialect::postgresql
+              ? "SELECT id FROM grading_jobs WHERE status = 'queued' ORDER BY id LIMIT 1 FOR UPDATE SKIP LOCKED"
+              : "SELECT id FROM grading_jobs WHERE status = 'queued' ORDER BY id LIMIT 1");
+      if (!id) return std::nullopt;
+      db->run("UPDATE grading_jobs SET status = 'running', server_id = ? WHERE id = ? AND status = 'queued'",
+              server_id.empty() ? std::optional<std::string>() : std::optional<std::string>(server_id), *id);
+      auto j = with_items(*db, db->first(std::string(job_select) + "WHERE id = ?", *id, read_job));
+      tx.commit();
+      return j;
+    });
+  }
+
   std::optional<JobRecord> next_queued_job() override {
     return guarded("next_queued_job", [&] {
       auto db = reader_.lock();
@@ -560,7 +579,11 @@ class SqlCourseStore final : public CourseStore {
 
   int requeue_running_jobs() override {
     return guarded("requeue_running_jobs", [&] {
-      return writer_.lock()->run("UPDATE grading_jobs SET status = 'queued', done = 0 WHERE status = 'running'");
+      // Not those of a server that is alive (its runner has them) or not yet reaped (its lease
+      // has not run out): ClusterStore::reap_server queues those.
+      return writer_.lock()->run(
+          "UPDATE grading_jobs SET status = 'queued', done = 0, server_id = NULL WHERE status = 'running' AND "
+          "(server_id IS NULL OR server_id NOT IN (SELECT id FROM lab_servers))");
     });
   }
 

@@ -88,6 +88,7 @@ class SqliteCursor final : public sql::Cursor {
     return {static_cast<const unsigned char*>(p), static_cast<std::size_t>(n)};
   }
   std::string sql() const override { return sqlite3_sql(stmt_); }
+  int storage_class(int column) const { return sqlite3_column_type(stmt_, column); }
 
  private:
   [[noreturn]] void fail_here(std::string_view what) const {
@@ -98,6 +99,12 @@ class SqliteCursor final : public sql::Cursor {
 };
 
 }  // namespace
+
+int storage_class(const Statement& statement, int column) {
+  const auto* cursor = dynamic_cast<const SqliteCursor*>(&statement.cursor());
+  if (cursor == nullptr) throw StoreError("storage_class: not an SQLite statement");
+  return cursor->storage_class(column);
+}
 
 void fail(sqlite3* db, std::string_view what) {
   const char* message = db != nullptr ? sqlite3_errmsg(db) : "out of memory";

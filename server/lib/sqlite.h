@@ -25,6 +25,10 @@ using sql::Transaction;
 // Throws Error("<what>: <sqlite3_errmsg(db)>", its Failure, sqlite3_extended_errcode(db)).
 [[noreturn]] void fail(sqlite3* db, std::string_view what);
 
+// The storage class of a column of the current row of an SQLite statement (SQLITE_INTEGER,
+// SQLITE_FLOAT, SQLITE_TEXT, SQLITE_BLOB, SQLITE_NULL).
+int storage_class(const Statement& statement, int column);
+
 class Database final : public sql::Database {
  public:
   // sqlite3_open_v2(path, flags); extended result codes on.

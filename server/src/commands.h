@@ -23,6 +23,7 @@ int identify(int argc, char** argv);
 int serve(int argc, char** argv);
 int users(int argc, char** argv);
 int backup(int argc, char** argv);
+int migrate_store(int argc, char** argv);
 int healthcheck(int argc, char** argv);
 int lti(int argc, char** argv);
 int stations(int argc, char** argv);

@@ -35,12 +35,14 @@ constexpr const char* kUsage =
     "                    designs (lqr, dlqr, place, observer, reduced-observer); prints JSON.\n"
     "                    DOC.json may be - for standard input. See docs/cli.md.\n"
     "  serve [--option value ...]\n"
-    "                    run the lab server (HTTP, WebSocket, SQLite); serve --help lists options\n"
+    "                    run the lab server (HTTP, WebSocket, SQLite or PostgreSQL); serve --help lists options\n"
     "  users list | create NAME ROLE | reset-password NAME\n"
     "                    the administrator's account commands (same --database as serve)\n"
     "  backup --database SRC --output DEST\n"
     "                    online backup of the database into the new file DEST (SQLite's backup\n"
     "                    API) while a server keeps writing; refuses a DEST that exists\n"
+    "  migrate-store --from SQLITE_FILE --to postgresql://...\n"
+    "                    move a stopped lab from SQLite to PostgreSQL, verified (docs/scale-out.md)\n"
     "  lti add-platform ... | list-platforms | remove-platform ID | rotate-key\n"
     "                    the LMSs (LTI 1.3 platforms) of the lab and its signing keys (docs/lti.md)\n"
     "  stations add NAME | list | revoke NAME\n"
@@ -106,6 +108,7 @@ int main(int argc, char** argv) {
   if (cmd == "serve") return serve(argc, argv);
   if (cmd == "users") return users(argc, argv);
   if (cmd == "backup") return backup(argc, argv);
+  if (cmd == "migrate-store") return migrate_store(argc, argv);
   if (cmd == "healthcheck") return healthcheck(argc, argv);
   if (cmd == "lti") return lti(argc, argv);
   if (cmd == "stations") return stations(argc, argv);

@@ -23,7 +23,9 @@ class ServerProcess {
  public:
   // `maglev-lab serve` on a free loopback port with the database `db`, the repository's
   // migrations, `web_root`, minimal password hashing cost and 100 sessions per user.
-  ServerProcess(const std::string& db, const std::string& web_root, double startup_timeout_s = 30.0) {
+  // `extra`: more options, after those (a later one wins).
+  ServerProcess(const std::string& db, const std::string& web_root, double startup_timeout_s = 30.0,
+                const std::vector<std::string>& extra = {}) {
     int fds[2];
     if (pipe(fds) != 0) throw std::runtime_error("pipe");
     pid_ = fork();
@@ -32,9 +34,14 @@ class ServerProcess {
       close(fds[0]);
       close(fds[1]);
       const std::string mig = migrations_dir();
-      execl(MAGLEV_LAB_BIN, MAGLEV_LAB_BIN, "serve", "--port", "0", "--database", db.c_str(), "--migrations",
-            mig.c_str(), "--web-root", web_root.c_str(), "--password-cost", "minimal", "--max-sessions-per-user",
-            "100", static_cast<char*>(nullptr));
+      std::vector<std::string> args = {MAGLEV_LAB_BIN, "serve", "--port", "0", "--database", db, "--migrations", mig,
+                                       "--web-root", web_root, "--password-cost", "minimal", "--max-sessions-per-user",
+                                       "100"};
+      args.insert(args.end(), extra.begin(), extra.end());
+      std::vector<char*> argv;
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(MAGLEV_LAB_BIN, argv.data());
       _exit(127);
     }
     close(fds[1]);

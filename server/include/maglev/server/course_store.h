@@ -184,6 +184,9 @@ class CourseStore {
   virtual std::int64_t create_regrade_job(std::int64_t assignment_id, std::int64_t created_by, std::int64_t now_ms) = 0;
   virtual std::optional<JobRecord> get_job(std::int64_t id) = 0;
   virtual std::optional<JobRecord> next_queued_job() = 0;    // the oldest queued job
+  // The oldest queued job, made running for server_id (empty: none) in one write transaction,
+  // so that two servers never take the same job; nullopt when none is queued.
+  virtual std::optional<JobRecord> claim_next_job(const std::string& server_id) = 0;
   // running, with its total; its submissions become "grading".
   virtual void start_job(std::int64_t id, std::int64_t total, std::int64_t now_ms) = 0;
   virtual void update_job_progress(std::int64_t id, std::int64_t done, std::int64_t total) = 0;
@@ -194,7 +197,8 @@ class CourseStore {
   // a grade) or refused with the error.
   virtual void finish_job(std::int64_t id, const std::string& status, const std::string& error,
                           std::int64_t done, std::int64_t total, std::int64_t now_ms) = 0;
-  // At start-up: jobs left running by a stopped server become queued again. Returns how many.
+  // At start-up: jobs left running by a stopped server become queued again (not those of a
+  // registered server: alive, or reaped by ClusterStore::reap_server). Returns how many.
   virtual int requeue_running_jobs() = 0;
 };
 

@@ -31,6 +31,8 @@ class GradingJobs {
   GradingJobs(const GradingJobs&) = delete;
   GradingJobs& operator=(const GradingJobs&) = delete;
 
+  // The server the runner claims jobs for (cluster.h); empty (tests): none.
+  void set_server_id(std::string id) { server_id_ = std::move(id); }
   // Queues the jobs a stopped server left running again, and starts the worker. Returns how
   // many were re-queued.
   int start();
@@ -55,6 +57,7 @@ class GradingJobs {
   void run_job(const JobRecord& job);
 
   Store& store_;
+  std::string server_id_;
   unsigned threads_;
   std::function<void(const std::string&)> log_;
   std::function<void(std::int64_t, std::int64_t)> on_graded_;
