@@ -1,6 +1,8 @@
-// The SQLite store on a file database (WAL, synchronous = NORMAL, as the server opens it):
-//   BM_SaveRun10s        saving a 10 s, 1 kHz run: create_run + 10 append_trace_chunk of
-//                        1,000 rows x 8 columns + finish_run (what a session's writer does).
+// The store on a file database (WAL, synchronous = NORMAL, as the server opens it):
+//   BM_SaveRun10s/0      saving a 10 s, 1 kHz run: create_run + 10 append_trace_chunk of
+//                        1,000 rows x 8 columns + finish_run (what a session's writer does);
+//   BM_SaveRun10s/1      the same on PostgreSQL (MAGLEV_BENCH_POSTGRESQL, a maintenance
+//                        database's URL: a fresh database is made on its server).
 //   BM_ListRuns*         the first page (limit 50) of list_runs with 100,000 stored runs of 200
 //                        owners: one owner sorted by started_at (a student's list), and every
 //                        owner sorted by a metric (the instructor's view); mean, p50 and p99
@@ -18,6 +20,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -77,10 +80,34 @@ std::string temp_dir() {
 }
 
 // ------------------------------------------------------------------------------ saving a run
+// The database of BM_SaveRun10s: SQLite in a fresh file, or (the benchmark's argument 1) a fresh
+// PostgreSQL database on the server of MAGLEV_BENCH_POSTGRESQL (a postgresql:// URL of a
+// maintenance database, bench/cluster_ab.sh); skipped without it.
+std::string save_database(benchmark::State& state, const std::string& dir, std::string* drop) {
+  if (state.range(0) == 0) return dir + "/save.sqlite";
+  const char* url = std::getenv("MAGLEV_BENCH_POSTGRESQL");
+  if (url == nullptr || *url == '\0') return "";
+  const std::string name = "bench_save_" + std::to_string(::getpid());
+  const std::string base(url);
+  const std::string psql = "psql -q '" + base + "' -c ";
+  if (std::system((psql + "'DROP DATABASE IF EXISTS " + name + "' -c 'CREATE DATABASE " + name + "' >/dev/null").c_str()) != 0)
+    return "";
+  *drop = psql + "'DROP DATABASE IF EXISTS " + name + " WITH (FORCE)' >/dev/null";
+  return base.substr(0, base.rfind('/') + 1) + name;
+}
+
 void BM_SaveRun10s(benchmark::State& state) {
   const std::string dir = temp_dir();
+  std::string drop;
+  const std::string database = save_database(state, dir, &drop);
+  if (database.empty()) {
+    state.SkipWithError("no PostgreSQL: set MAGLEV_BENCH_POSTGRESQL (bench/cluster_ab.sh)");
+    fs::remove_all(dir);
+    return;
+  }
+  state.SetLabel(state.range(0) == 0 ? "SQLite" : "PostgreSQL");
   {
-    auto store = open_sqlite_store(dir + "/save.sqlite", kMigrations);
+    auto store = open_store(database, kMigrations);
     const auto owner = store->create_user("bench", Role::student, "x", 0);
     const auto doc = example_document();
     std::mt19937_64 rng(1);
@@ -107,8 +134,9 @@ void BM_SaveRun10s(benchmark::State& state) {
   }
   std::error_code ec;
   fs::remove_all(dir, ec);
+  if (!drop.empty() && std::system(drop.c_str()) != 0) std::fprintf(stderr, "store_benchmark: could not drop the database\n");
 }
-BENCHMARK(BM_SaveRun10s)->Unit(benchmark::kMillisecond)->MinTime(3.0)->UseRealTime();
+BENCHMARK(BM_SaveRun10s)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(3.0)->UseRealTime();
 
 // ------------------------------------------------------------------------------ listing runs
 struct Populated {

@@ -34,5 +34,14 @@ ALTER TABLE runs ADD COLUMN session_id TEXT COLLATE "C";
 CREATE INDEX runs_server_running ON runs (server_id) WHERE outcome = 'running';
 CREATE INDEX runs_session ON runs (session_id);
 
+-- The server that holds each rig station's link (docs/rig-station.md): one at a time. A link
+-- to another server is refused while the holder's lease runs; the row goes with the link, or
+-- with the holder when it is reaped. A station rig's sessions and queue live on the holder.
+CREATE TABLE station_links (
+  station_id BIGINT PRIMARY KEY REFERENCES rig_stations (id) ON DELETE CASCADE,
+  server_id  TEXT COLLATE "C" NOT NULL REFERENCES lab_servers (id) ON DELETE CASCADE,
+  since_ms   BIGINT NOT NULL
+);
+
 -- The server grading a running job: a dead server's jobs are queued again by the others.
 ALTER TABLE grading_jobs ADD COLUMN server_id TEXT COLLATE "C";

@@ -209,7 +209,13 @@ std::vector<std::string> App::create_demo_accounts() {
   if (!options_.demo_accounts || store.count_users() > 0) return lines;
   for (auto [name, role] : {std::pair{"instructor", Role::instructor}, std::pair{"student", Role::student}}) {
     const std::string pw = random_password();
-    store.create_user(name, role, hash_password(pw, options_.hash_cost()), unix_ms());
+    try {
+      store.create_user(name, role, hash_password(pw, options_.hash_cost()), unix_ms());
+    } catch (const StoreError&) {
+      // Another server on the same database made it first (servers starting together).
+      if (store.find_user(std::string(name))) continue;
+      throw;
+    }
     lines.push_back(std::string("demo ") + to_string(role) + ": user '" + name + "', password '" + pw + "'");
   }
   return lines;
@@ -347,9 +353,49 @@ std::optional<std::string> session_id_of(std::string_view target) {
 
 }  // namespace
 
+namespace {
+
+// The station of a request about a station rig (rig@station): /api/rigs/{rig@station}[/...], or
+// POST /api/sessions whose body names such a rig. Those live on the server holding the
+// station's link.
+std::optional<std::string> station_of(const Request& req, std::string_view path) {
+  std::string rig;
+  constexpr std::string_view rigs = "/api/rigs/";
+  if (path.rfind(rigs, 0) == 0) {
+    const auto rest = path.substr(rigs.size());
+    rig = std::string(rest.substr(0, rest.find('/')));
+    for (auto at = rig.find("%40"); at != std::string::npos; at = rig.find("%40")) rig.replace(at, 3, "@");
+  } else if (path == "/api/sessions" && req.method() == http::verb::post && req.body().find('@') != std::string::npos) {
+    try {
+      const auto body = config::parse_json_text(req.body());
+      if (body.is_object() && body.contains("rig") && body["rig"].is_string()) rig = body["rig"].get<std::string>();
+    } catch (const std::exception&) {
+      return std::nullopt;   // answered here: the parse error names what is wrong
+    }
+  }
+  const auto at = rig.rfind('@');
+  if (at == std::string::npos) return std::nullopt;
+  std::string station = rig.substr(at + 1);
+  if (!check_station_name(station).empty()) return std::nullopt;
+  return station;
+}
+
+}  // namespace
+
 std::optional<InternalAddress> App::proxy_target(const Request& req) {
   if (!lab_->cluster || req.find(kHopHeader) != req.end()) return std::nullopt;
-  const auto id = session_id_of(std::string_view(req.target().data(), req.target().size()));
+  const std::string_view target(req.target().data(), req.target().size());
+  if (const auto station = station_of(req, target.substr(0, target.find('?')))) {
+    try {
+      const auto holder = lab_->store.cluster().station_link_holder(*station, unix_ms());
+      if (!holder || holder->id == lab_->cluster->id()) return std::nullopt;
+      return parse_internal_url(holder->internal_url);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "maglev-lab: cannot look up station %s: %s\n", station->c_str(), config::excerpt(e.what(), 400).c_str());
+      return std::nullopt;
+    }
+  }
+  const auto id = session_id_of(target);
   if (!id || lab_->sessions.find(*id)) return std::nullopt;
   try {
     const auto held = lab_->cluster->held_elsewhere(*id);
@@ -447,6 +493,27 @@ std::int64_t App::authorize_station(const Request& req, Response* refusal) {
 }
 
 StationRegistry& App::station_links() { return lab_->station_links; }
+
+std::optional<std::string> App::claim_station_link(std::int64_t station_id) {
+  if (!lab_->cluster) return std::nullopt;
+  try {
+    return lab_->store.cluster().claim_station_link(station_id, lab_->cluster->id(), unix_ms());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "maglev-lab: cannot record station %lld's link: %s\n", static_cast<long long>(station_id),
+                 config::excerpt(e.what(), 400).c_str());
+    return std::nullopt;
+  }
+}
+
+void App::release_station_link(std::int64_t station_id) {
+  if (!lab_->cluster) return;
+  try {
+    lab_->store.cluster().release_station_link(station_id, lab_->cluster->id());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "maglev-lab: cannot release station %lld's link: %s\n", static_cast<long long>(station_id),
+                 config::excerpt(e.what(), 400).c_str());
+  }
+}
 
 std::string App::station_name(std::int64_t station_id) {
   try {

@@ -103,6 +103,11 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
       return refuse("this station speaks station protocol " + std::to_string(hello.protocol) + " (maglev-lab " + hello.software +
                     "); this server speaks protocol " + std::to_string(kStationProtocol) + " (maglev-lab " +
                     software_version() + "): update one of them");
+    // One server holds a station's link at a time (docs/scale-out.md).
+    if (const auto holder = app_.claim_station_link(id_))
+      return refuse("this station's link is held by server " + *holder +
+                    " of this lab (its lease still runs): this link is refused; the station tries again");
+    claimed_ = true;
     app_.station_seen(id_, station_hello_text(hello));
     std::weak_ptr<StationSocket> weak = shared_from_this();
     const StationHello kept = hello;
@@ -182,6 +187,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
     if (closed_) return;
     closed_ = true;
     timer_.cancel();
+    release_link();
     if (serial_) {
       app_.station_links().disconnected(id_, serial_, why, unix_ms());
       if (auto* rigs = app_.rigs()) rigs->station_gone(id_, serial_, why);
@@ -192,9 +198,15 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
     if (out_.size() == 1) write_next();
   }
 
+  void release_link() {
+    if (claimed_) app_.release_station_link(id_);
+    claimed_ = false;
+  }
+
   void gone(const std::string& why) {
     closed_ = true;
     timer_.cancel();
+    release_link();
     if (serial_) {
       app_.station_links().disconnected(id_, serial_, why, unix_ms());
       if (auto* rigs = app_.rigs()) rigs->station_gone(id_, serial_, why);
@@ -208,6 +220,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   std::shared_ptr<void> ticket_;
   beast::flat_buffer buffer_;
   std::uint64_t serial_ = 0;   // its registry link, once the hello was taken
+  bool claimed_ = false;       // this server holds the station's link in the database
   bool closed_ = false;
   std::deque<std::string> out_;   // queued for the station; the front one is being written
   bool closing_ = false;          // refused: the link closes once out_ is written

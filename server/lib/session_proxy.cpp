@@ -105,6 +105,11 @@ class StreamProxy : public std::enable_shared_from_this<StreamProxy> {
  private:
   void handshake() {
     beast::get_lowest_layer(up_).expires_never();
+    // Frames go on as they come, on both sides (as WebSocketSession's own socket): Nagle would
+    // hold a frame for the previous one's acknowledgement.
+    beast::error_code ignored;
+    beast::get_lowest_layer(up_).socket().set_option(tcp::no_delay(true), ignored);
+    beast::get_lowest_layer(down_).socket().set_option(tcp::no_delay(true), ignored);
     up_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
     up_.read_message_max(16u << 20);
     // The client's credentials and origin go along: the holder checks them itself.
@@ -140,6 +145,8 @@ class StreamProxy : public std::enable_shared_from_this<StreamProxy> {
   }
 
   void accept(std::function<void()> then = nullptr) {
+    beast::error_code ignored;
+    beast::get_lowest_layer(down_).socket().set_option(tcp::no_delay(true), ignored);
     down_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     down_.read_message_max(static_cast<std::size_t>(app_.options().max_ws_message_bytes));
     down_.async_accept(upgrade_, [self = shared_from_this(), then](beast::error_code ec) {

@@ -60,6 +60,7 @@ class SqlClusterStore final : public ClusterStore {
       // A job its runner abandoned at the stop goes back to the queue, for any server.
       db->run("UPDATE grading_jobs SET status = 'queued', server_id = NULL WHERE status = 'running' AND server_id = ?", id);
       db->run("DELETE FROM live_sessions WHERE server_id = ?", id);
+      db->run("DELETE FROM station_links WHERE server_id = ?", id);
       db->run("DELETE FROM lab_servers WHERE id = ?", id);
       tx.commit();
     });
@@ -92,6 +93,7 @@ class SqlClusterStore final : public ClusterStore {
           db->run("UPDATE grading_jobs SET status = 'queued', server_id = NULL WHERE status = 'running' AND server_id = ?", id);
       out.sessions = static_cast<int>(db->row<std::int64_t>("SELECT count(*) FROM live_sessions WHERE server_id = ?", id));
       db->run("DELETE FROM live_sessions WHERE server_id = ?", id);
+      db->run("DELETE FROM station_links WHERE server_id = ?", id);
       db->run("DELETE FROM lab_servers WHERE id = ?", id);
       tx.commit();
       return out;
@@ -156,6 +158,41 @@ class SqlClusterStore final : public ClusterStore {
                        *owner_id, now_ms, read_session);
       return db->all(std::string(session_select) + "WHERE l.ended_at_ms IS NULL AND s.lease_until_ms > ? ORDER BY l.created_at_ms", now_ms,
                      read_session);
+    });
+  }
+
+  std::optional<std::string> claim_station_link(std::int64_t station_id, const std::string& server_id,
+                                                std::int64_t now_ms) override {
+    return guarded("claim_station_link of station " + std::to_string(station_id), [&]() -> std::optional<std::string> {
+      auto db = writer_.lock();
+      Transaction tx(*db);
+      if (auto holder = db->one<std::string>(
+              "SELECT l.server_id FROM station_links l JOIN lab_servers s ON s.id = l.server_id "
+              "WHERE l.station_id = ? AND l.server_id <> ? AND s.lease_until_ms > ?",
+              station_id, server_id, now_ms))
+        return holder;
+      db->run("INSERT INTO station_links (station_id, server_id, since_ms) VALUES (?, ?, ?) "
+              "ON CONFLICT (station_id) DO UPDATE SET server_id = excluded.server_id, since_ms = excluded.since_ms",
+              station_id, server_id, now_ms);
+      tx.commit();
+      return std::nullopt;
+    });
+  }
+
+  void release_station_link(std::int64_t station_id, const std::string& server_id) override {
+    guarded("release_station_link of station " + std::to_string(station_id), [&] {
+      writer_.lock()->run("DELETE FROM station_links WHERE station_id = ? AND server_id = ?", station_id, server_id);
+    });
+  }
+
+  std::optional<ServerRecord> station_link_holder(const std::string& station_name, std::int64_t now_ms) override {
+    return guarded("station_link_holder", [&] {
+      return reader_.lock()->first(
+          "SELECT s.id, s.internal_url, s.software_version, s.started_at_ms, s.lease_until_ms FROM station_links l "
+          "JOIN rig_stations r ON r.id = l.station_id JOIN lab_servers s ON s.id = l.server_id "
+          "WHERE r.name = ? AND s.lease_until_ms > ?",
+          station_name, now_ms,
+          [](const Row& r) { return ServerRecord{r.text(0), r.text(1), r.text(2), r.int64(3), r.int64(4)}; });
     });
   }
 

@@ -8,6 +8,7 @@
 #include "maglev/server/cluster.h"
 #include "maglev/server/cluster_store.h"
 #include "maglev/server/course_store.h"
+#include "maglev/server/station_store.h"
 #include "maglev/server/store.h"
 
 #include <gtest/gtest.h>
@@ -179,6 +180,34 @@ TEST_P(ClusterOn, TwoServersClaimingJobsAtOnceTakeEachOnceAndADeadOnesJobsComeBa
   int again = 0;
   while (two->courses().claim_next_job("b")) ++again;
   EXPECT_EQ(again, r.jobs_requeued);
+}
+
+TEST_P(ClusterOn, OneServerHoldsAStationsLinkAtATime) {
+  auto one = open(), two = open();
+  one->cluster().register_server({"a", "http://127.0.0.1:1", "test", 0, 10'000});
+  two->cluster().register_server({"b", "http://127.0.0.1:2", "test", 0, 10'000});
+  const auto station = one->stations().create_station("room-101", "hash", 0);
+  EXPECT_FALSE(one->cluster().claim_station_link(station, "a", 100));
+  EXPECT_FALSE(one->cluster().claim_station_link(station, "a", 150));   // again: still a's
+  EXPECT_EQ(two->cluster().claim_station_link(station, "b", 200), "a");   // refused while a's lease runs
+  ASSERT_TRUE(two->cluster().station_link_holder("room-101", 200));
+  EXPECT_EQ(two->cluster().station_link_holder("room-101", 200)->internal_url, "http://127.0.0.1:1");
+  EXPECT_FALSE(two->cluster().station_link_holder("room-999", 200));
+  two->cluster().release_station_link(station, "b");   // not b's: a keeps it
+  EXPECT_EQ(two->cluster().claim_station_link(station, "b", 300), "a");
+  one->cluster().release_station_link(station, "a");   // the link ended on a
+  EXPECT_FALSE(one->cluster().station_link_holder("room-101", 300));
+  EXPECT_FALSE(two->cluster().claim_station_link(station, "b", 400));
+  // b dies (a lives on): its claim counts no more once its lease ran out.
+  one->cluster().renew_lease("a", 20'000);
+  EXPECT_FALSE(one->cluster().station_link_holder("room-101", 10'001));
+  EXPECT_FALSE(one->cluster().claim_station_link(station, "a", 10'001));
+  ASSERT_TRUE(one->cluster().station_link_holder("room-101", 10'002));
+  EXPECT_EQ(one->cluster().station_link_holder("room-101", 10'002)->id, "a");
+  // a dies in turn: reaping it removes its claim.
+  one->cluster().renew_lease("a", 5'000);
+  one->cluster().reap_server("a", "gone", 6'000);
+  EXPECT_FALSE(two->cluster().station_link_holder("room-101", 6'000));
 }
 
 INSTANTIATE_TEST_SUITE_P(Engines, ClusterOn, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),

@@ -112,6 +112,11 @@ class App {
   StationRegistry& station_links();
   void station_seen(std::int64_t station_id, const std::string& hello_text);
   bool station_live(std::int64_t station_id);   // registered and not revoked
+  // The station's link for this server (cluster_store.h): nullopt when taken, else the server
+  // that holds it. Without a cluster (tests), always taken. A store error takes it (logged):
+  // the link is the station's only way in.
+  std::optional<std::string> claim_station_link(std::int64_t station_id);
+  void release_station_link(std::int64_t station_id);
 
   // The headers every answer carries (Content-Security-Policy, Referrer-Policy, ...); also for
   // the answers the network layer makes itself (413, 414, 431).

@@ -88,6 +88,17 @@ class ClusterStore {
   virtual std::optional<LiveSessionRecord> find_live_session(const std::string& session_id) = 0;
   // Live sessions (not ended) on servers whose lease runs at now_ms, of one owner or of all.
   virtual std::vector<LiveSessionRecord> live_sessions(std::optional<std::int64_t> owner_id, std::int64_t now_ms) = 0;
+  // -- rig station links (one server holds a station's link at a time) -------------------------
+  // Takes the link of station_id for server_id, unless another server with a running lease
+  // holds it: then nothing is written and that server's id is returned (else nullopt). One
+  // write transaction: two servers taking the same station at once cannot both get it.
+  virtual std::optional<std::string> claim_station_link(std::int64_t station_id, const std::string& server_id,
+                                                        std::int64_t now_ms) = 0;
+  // The link ended on server_id (another server's claim since stays).
+  virtual void release_station_link(std::int64_t station_id, const std::string& server_id) = 0;
+  // The server with a running lease that holds the link of the station named station_name.
+  virtual std::optional<ServerRecord> station_link_holder(const std::string& station_name, std::int64_t now_ms) = 0;
+
   // How the session of this id ended (its run is no longer running), or nullopt.
   virtual std::optional<EndedSession> ended_session(const std::string& session_id) = 0;
 };
