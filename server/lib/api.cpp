@@ -407,6 +407,12 @@ std::optional<InternalAddress> App::proxy_target(const Request& req) {
   }
 }
 
+bool App::is_session_stream(const Request& req) const {
+  const std::string_view target(req.target().data(), req.target().size());
+  const auto id = session_id_of(target);
+  return id && target.substr(0, target.find('?')) == "/api/sessions/" + *id + "/stream";
+}
+
 std::optional<std::string> App::ended_stream(const Request& req, const RequestContext& ctx) {
   try {
     const std::string_view target(req.target().data(), req.target().size());
@@ -494,7 +500,12 @@ std::int64_t App::authorize_station(const Request& req, Response* refusal) {
 
 StationRegistry& App::station_links() { return lab_->station_links; }
 
-std::optional<std::string> App::claim_station_link(std::int64_t station_id) {
+std::optional<std::string> App::claim_station_link(std::int64_t station_id, std::uint64_t* claim) {
+  {
+    std::lock_guard lock(station_claims_mutex_);
+    *claim = ++next_station_claim_;
+    station_claims_[station_id] = *claim;
+  }
   if (!lab_->cluster) return std::nullopt;
   try {
     return lab_->store.cluster().claim_station_link(station_id, lab_->cluster->id(), unix_ms());
@@ -505,7 +516,13 @@ std::optional<std::string> App::claim_station_link(std::int64_t station_id) {
   }
 }
 
-void App::release_station_link(std::int64_t station_id) {
+void App::release_station_link(std::int64_t station_id, std::uint64_t claim) {
+  {
+    std::lock_guard lock(station_claims_mutex_);
+    const auto it = station_claims_.find(station_id);
+    if (it == station_claims_.end() || it->second != claim) return;   // a newer link holds it
+    station_claims_.erase(it);
+  }
   if (!lab_->cluster) return;
   try {
     lab_->store.cluster().release_station_link(station_id, lab_->cluster->id());

@@ -30,7 +30,9 @@ std::optional<InternalAddress> parse_internal_url(const std::string& url) {
   unsigned value = 0;
   const auto [end, ec] = std::from_chars(port.data(), port.data() + port.size(), value);
   if (ec != std::errc() || end != port.data() + port.size() || value == 0 || value > 65535) return std::nullopt;
-  return InternalAddress{std::string(host), static_cast<unsigned short>(value)};
+  std::string name(host);
+  if (name.size() > 2 && name.front() == '[' && name.back() == ']') name = name.substr(1, name.size() - 2);   // [::1]
+  return InternalAddress{name, static_cast<unsigned short>(value)};
 }
 
 std::string check_server_id(const std::string& id) {

@@ -110,6 +110,10 @@ class PgCursor final : public sql::Cursor {
         // A cached statement is prepared once per connection and parameter types (a NULL's
         // type is left to PostgreSQL), and executed by name after that.
         if (prepared_generation_ != db_.generation() || prepared_types_ != types) {
+          // The one it replaces goes (types that change with NULLs would otherwise pile up).
+          // (Outside a transaction only: a failed DEALLOCATE would abort one.)
+          if (!prepared_name_.empty() && prepared_generation_ == db_.generation() && !db_.in_transaction())
+            db_.exec_quietly("DEALLOCATE " + prepared_name_);
           prepared_name_ = db_.prepare_named(sql_, static_cast<int>(n), types.data(), what);
           prepared_generation_ = db_.generation();
           prepared_types_ = types;
@@ -292,7 +296,7 @@ Numbered number_parameters(std::string_view sql) {
   return out;
 }
 
-Database::Database(const std::string& url) : url_(url) {
+Database::Database(const std::string& url, bool read_only) : url_(url), read_only_(read_only) {
   // The URL's own settings win over these defaults (later keywords override earlier ones).
   const std::array<const char*, 4> keywords = {"connect_timeout", "application_name", "dbname", nullptr};
   const std::array<const char*, 4> values = {"10", "maglev-lab", url.c_str(), nullptr};
@@ -317,6 +321,7 @@ void Database::set_up() {
   exec("SET statement_timeout = 60000; SET idle_in_transaction_session_timeout = 60000; "
        "SET bytea_output = 'hex'; SET client_encoding = 'UTF8'",
        "setting up the PostgreSQL connection");
+  if (read_only_) exec("SET default_transaction_read_only = on", "making the read connection read-only");
 }
 
 void Database::ensure_connected(std::string_view sql) {
@@ -347,11 +352,11 @@ PGresult* Database::checked(PGresult* result, const std::string& sql, std::strin
     }
     PQclear(result);
     const bool lost = PQstatus(conn_) != CONNECTION_OK;
-    if (!lost) in_transaction_ = PQtransactionStatus(conn_) != PQTRANS_IDLE;
+    note_transaction(sql);
     throw sql::Error(std::string(what) + ": " + message, lost ? sql::Failure::connection : failure_of(sqlstate), 0,
                      sqlstate);
   }
-  in_transaction_ = PQtransactionStatus(conn_) != PQTRANS_IDLE;
+  note_transaction(sql);
   const char* tuples = PQcmdTuples(result);
   changes_ = (tuples != nullptr && *tuples != '\0') ? std::atoi(tuples) : 0;
   // COMMIT of a transaction an error aborted is answered ROLLBACK, not an error.
@@ -376,19 +381,33 @@ void Database::exec(const std::string& sql, std::string_view what) {
 }
 
 void Database::exec_quietly(const std::string& sql) noexcept {
-  if (PQstatus(conn_) != CONNECTION_OK) {
-    if (sql == "ROLLBACK") in_transaction_ = false;  // the server rolled it back when the link went
-    return;
+  if (PQstatus(conn_) == CONNECTION_OK) PQclear(PQexec(conn_, sql.c_str()));
+  note_transaction(sql);
+}
+
+void Database::note_transaction(std::string_view sql) {
+  if (PQstatus(conn_) == CONNECTION_OK) {
+    const PGTransactionStatusType t = PQtransactionStatus(conn_);
+    in_transaction_ = t == PQTRANS_INTRANS || t == PQTRANS_INERROR || t == PQTRANS_ACTIVE;
+  } else if (sql == "ROLLBACK") {
+    in_transaction_ = false;   // the server rolled the transaction back when the link went
   }
-  PQclear(PQexec(conn_, sql.c_str()));
-  in_transaction_ = PQtransactionStatus(conn_) != PQTRANS_IDLE;
+  // Else a lost link keeps what it was: inside a transaction every later statement fails until
+  // the ROLLBACK (ensure_connected), so nothing of it runs on a fresh link in autocommit.
 }
 
 void Database::begin(sql::TransactionKind kind) {
-  if (kind == sql::TransactionKind::immediate) {
-    exec("BEGIN; SELECT pg_advisory_xact_lock(" + std::to_string(write_lock_key) + ")", "beginning a write transaction");
-  } else {
-    exec("BEGIN ISOLATION LEVEL REPEATABLE READ", "beginning a read transaction");
+  try {
+    if (kind == sql::TransactionKind::immediate) {
+      exec("BEGIN; SELECT pg_advisory_xact_lock(" + std::to_string(write_lock_key) + ")", "beginning a write transaction");
+    } else {
+      exec("BEGIN ISOLATION LEVEL REPEATABLE READ", "beginning a read transaction");
+    }
+  } catch (...) {
+    // BEGIN may have opened the transaction before the lock wait failed (a timeout): no
+    // Transaction object owns it, so it is rolled back here.
+    exec_quietly("ROLLBACK");
+    throw;
   }
 }
 

@@ -42,7 +42,8 @@ Numbered number_parameters(std::string_view sql);
 class Database final : public sql::Database {
  public:
   // Connects (StoreError naming the redacted URL and libpq's message when it cannot).
-  explicit Database(const std::string& url);
+  // read_only: every transaction of the connection read-only (again after a reconnection).
+  explicit Database(const std::string& url, bool read_only = false);
   ~Database() override;
 
   PGconn* get() const { return conn_; }
@@ -79,8 +80,11 @@ class Database final : public sql::Database {
   // Checks a result; on success notes the changes and the transaction state.
   PGresult* checked(PGresult* result, const std::string& sql, std::string_view what);
   void set_up();
+  // in_transaction_ from the connection's state after `sql` ran (or failed).
+  void note_transaction(std::string_view sql);
 
   std::string url_;
+  bool read_only_ = false;
   PGconn* conn_ = nullptr;
   int changes_ = 0;
   bool in_transaction_ = false;

@@ -104,7 +104,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
                     "); this server speaks protocol " + std::to_string(kStationProtocol) + " (maglev-lab " +
                     software_version() + "): update one of them");
     // One server holds a station's link at a time (docs/scale-out.md).
-    if (const auto holder = app_.claim_station_link(id_))
+    if (const auto holder = app_.claim_station_link(id_, &claim_))
       return refuse("this station's link is held by server " + *holder +
                     " of this lab (its lease still runs): this link is refused; the station tries again");
     claimed_ = true;
@@ -199,7 +199,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   }
 
   void release_link() {
-    if (claimed_) app_.release_station_link(id_);
+    if (claimed_) app_.release_station_link(id_, claim_);
     claimed_ = false;
   }
 
@@ -221,6 +221,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   beast::flat_buffer buffer_;
   std::uint64_t serial_ = 0;   // its registry link, once the hello was taken
   bool claimed_ = false;       // this server holds the station's link in the database
+  std::uint64_t claim_ = 0;    // that claim's number (App::claim_station_link)
   bool closed_ = false;
   std::deque<std::string> out_;   // queued for the station; the front one is being written
   bool closing_ = false;          // refused: the link closes once out_ is written
@@ -455,15 +456,19 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     if (auto to = app_.proxy_target(req)) {
       stream_.expires_never();
       if (websocket::is_upgrade(req)) {
-        app_.metrics().observe_request("GET", "/api/sessions/{id}/stream (proxied)", 101, 0.0);
-        proxy_stream(stream_.release_socket(), std::move(req), *to, peer_, app_, handlers_, app_.options().lease_s);
+        // Only a session's stream is a WebSocket (a rig's upgrade is answered here: 404).
+        if (app_.is_session_stream(req)) {
+          app_.metrics().observe_request("GET", "/api/sessions/{id}/stream (proxied)", 101, 0.0);
+          proxy_stream(stream_.release_socket(), std::move(req), *to, peer_, app_, handlers_, app_.options().lease_s);
+          return;
+        }
+      } else {
+        net::post(handlers_, [self = shared_from_this(), req = std::move(req), to = *to]() mutable {
+          auto answer = std::make_shared<Response>(proxy_request(req, to, self->peer_, std::chrono::seconds(30)));
+          net::post(self->stream_.get_executor(), [self, answer]() mutable { self->send(std::move(*answer)); });
+        });
         return;
       }
-      net::post(handlers_, [self = shared_from_this(), req = std::move(req), to = *to]() mutable {
-        auto answer = std::make_shared<Response>(proxy_request(req, to, self->peer_, std::chrono::seconds(30)));
-        net::post(self->stream_.get_executor(), [self, answer]() mutable { self->send(std::move(*answer)); });
-      });
-      return;
     }
     if (websocket::is_upgrade(req)) {
       Response refusal;

@@ -46,32 +46,43 @@ Response unreachable(const Request& req, const InternalAddress& to, const std::s
 
 Response proxy_request(const Request& req, const InternalAddress& to, const std::string& client_address,
                        std::chrono::seconds timeout) {
-  try {
-    net::io_context ioc;
-    tcp::resolver resolver(ioc);
-    beast::tcp_stream stream(ioc);
+  // Asynchronous calls on a private io_context run for at most the timeout: a holder that is
+  // frozen or cut off costs this handler thread `timeout`, never more.
+  net::io_context ioc;
+  tcp::resolver resolver(ioc);
+  beast::tcp_stream stream(ioc);
+  Request forwarded = req;
+  forwarded.set(kHopHeader, "1");
+  forwarded.set("X-Forwarded-For", forwarded_for(req, client_address));
+  forwarded.keep_alive(false);
+  forwarded.prepare_payload();
+  beast::flat_buffer buffer;
+  http::response_parser<http::string_body> parser;
+  parser.body_limit(kMaxProxiedBody);
+  std::string failure = "timed out";
+  bool answered = false;
+  resolver.async_resolve(to.host, std::to_string(to.port), [&](beast::error_code ec, tcp::resolver::results_type r) {
+    if (ec) return void(failure = ec.message());
     stream.expires_after(timeout);
-    stream.connect(resolver.resolve(to.host, std::to_string(to.port)));
-    Request forwarded = req;
-    forwarded.set(kHopHeader, "1");
-    forwarded.set("X-Forwarded-For", forwarded_for(req, client_address));
-    forwarded.keep_alive(false);
-    forwarded.prepare_payload();
-    stream.expires_after(timeout);
-    http::write(stream, forwarded);
-    beast::flat_buffer buffer;
-    http::response_parser<http::string_body> parser;
-    parser.body_limit(kMaxProxiedBody);
-    http::read(stream, buffer, parser);
-    Response res = parser.release();
-    res.keep_alive(req.keep_alive());
-    res.prepare_payload();
-    beast::error_code ignored;
-    stream.socket().shutdown(tcp::socket::shutdown_both, ignored);
-    return res;
-  } catch (const std::exception& e) {
-    return unreachable(req, to, e.what());
-  }
+    stream.async_connect(r, [&](beast::error_code ec2, const tcp::endpoint&) {
+      if (ec2) return void(failure = ec2.message());
+      http::async_write(stream, forwarded, [&](beast::error_code ec3, std::size_t) {
+        if (ec3) return void(failure = ec3.message());
+        http::async_read(stream, buffer, parser, [&](beast::error_code ec4, std::size_t) {
+          if (ec4) return void(failure = ec4.message());
+          answered = true;
+        });
+      });
+    });
+  });
+  ioc.run_for(timeout + std::chrono::seconds(1));
+  if (!answered) return unreachable(req, to, failure);
+  Response res = parser.release();
+  res.keep_alive(req.keep_alive());
+  res.prepare_payload();
+  beast::error_code ignored;
+  stream.socket().shutdown(tcp::socket::shutdown_both, ignored);
+  return res;
 }
 
 namespace {
@@ -82,12 +93,7 @@ class StreamProxy : public std::enable_shared_from_this<StreamProxy> {
               net::io_context& handlers, double lease_s)
       : down_(std::move(client)), up_(down_.get_executor()), upgrade_(std::move(upgrade)),
         to_(std::move(to)), client_address_(std::move(client_address)), app_(app), handlers_(handlers),
-        lease_s_(lease_s), timer_(down_.get_executor()) {
-    const std::string_view target(upgrade_.target().data(), upgrade_.target().size());
-    const auto path = target.substr(0, target.find('?'));
-    const auto rest = path.substr(std::string_view("/api/sessions/").size());
-    session_id_ = std::string(rest.substr(0, rest.find('/')));
-  }
+        lease_s_(lease_s), timer_(down_.get_executor()) {}
 
   void run() {
     auto self = shared_from_this();
@@ -110,7 +116,11 @@ class StreamProxy : public std::enable_shared_from_this<StreamProxy> {
     beast::error_code ignored;
     beast::get_lowest_layer(up_).socket().set_option(tcp::no_delay(true), ignored);
     beast::get_lowest_layer(down_).socket().set_option(tcp::no_delay(true), ignored);
-    up_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
+    // A holder that freezes or is cut off: pinged after half the idle time, lost after it.
+    auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::client);
+    timeouts.idle_timeout = std::chrono::seconds(10);
+    timeouts.keep_alive_pings = true;
+    up_.set_option(timeouts);
     up_.read_message_max(16u << 20);
     // The client's credentials and origin go along: the holder checks them itself.
     up_.set_option(websocket::stream_base::decorator([this](websocket::request_type& r) {
@@ -162,7 +172,10 @@ class StreamProxy : public std::enable_shared_from_this<StreamProxy> {
   void read_down() {
     down_.async_read(down_buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
       if (ec) return self->close_up();   // the viewer went away
-      if (self->lost_) return self->read_down();
+      if (self->lost_) {   // nobody to pass it to: dropped
+        self->down_buffer_.consume(self->down_buffer_.size());
+        return self->read_down();
+      }
       self->up_.text(self->down_.got_text());
       self->up_.async_write(self->down_buffer_.data(), [self](beast::error_code ec2, std::size_t) {
         self->down_buffer_.consume(self->down_buffer_.size());
@@ -256,7 +269,6 @@ class StreamProxy : public std::enable_shared_from_this<StreamProxy> {
   App& app_;
   net::io_context& handlers_;
   double lease_s_;
-  std::string session_id_;
   websocket::response_type up_response_;
   beast::flat_buffer down_buffer_, up_buffer_;
   net::steady_timer timer_;

@@ -49,7 +49,12 @@ class SqlClusterStore final : public ClusterStore {
 
   bool renew_lease(const std::string& id, std::int64_t until_ms) override {
     return guarded("renew_lease of '" + id + "'", [&] {
-      return writer_.lock()->run("UPDATE lab_servers SET lease_until_ms = ? WHERE id = ?", until_ms, id) > 0;
+      // Under the write lock, as reap_server: a renewal never lands between its check and its end.
+      auto db = writer_.lock();
+      Transaction tx(*db);
+      const bool renewed = db->run("UPDATE lab_servers SET lease_until_ms = ? WHERE id = ?", until_ms, id) > 0;
+      tx.commit();
+      return renewed;
     });
   }
 

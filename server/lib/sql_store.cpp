@@ -275,8 +275,7 @@ Connections open_postgresql(const std::string& url, const std::vector<sql::Migra
   auto w = std::make_unique<postgres::Database>(url);
   sql::migrate(*w, migrations);
   c.writer = std::make_shared<Connection>(std::move(w));
-  auto r = std::make_unique<postgres::Database>(url);
-  r->exec("SET default_transaction_read_only = on", "making the read connection read-only");
+  auto r = std::make_unique<postgres::Database>(url, true);
   c.reader = std::make_shared<Connection>(std::move(r));
   return c;
 }

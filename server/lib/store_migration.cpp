@@ -17,7 +17,7 @@ namespace maglev::server {
 namespace {
 
 // Not copied: the servers' runtime state.
-const std::set<std::string> kRuntimeTables = {"lab_servers", "live_sessions"};
+const std::set<std::string> kRuntimeTables = {"lab_servers", "live_sessions", "station_links"};
 
 struct Table {
   std::string name;
@@ -122,8 +122,27 @@ std::string digest(sql::Database& db, const std::string& query, int text_columns
 
 constexpr const char* runs_query =
     "SELECT id, owner_id, outcome, samples_done, document, coalesce(ended_at_ms, -1) FROM runs ORDER BY id";
-constexpr const char* traces_query =
-    "SELECT run_id, chunk_index, first_sample, data FROM trace_chunks ORDER BY run_id, chunk_index";
+// One run's chunks at a time: a lab's traces may not fit in memory at once.
+constexpr const char* trace_runs_query = "SELECT DISTINCT run_id FROM trace_chunks ORDER BY run_id";
+std::string traces_query(std::int64_t run) {
+  return "SELECT run_id, chunk_index, first_sample, data FROM trace_chunks WHERE run_id = " + std::to_string(run) +
+         " ORDER BY chunk_index";
+}
+
+// The digest of every run's trace digest, in run order.
+std::string traces_digest(sql::Database& db, std::int64_t* bytes) {
+  std::string all;
+  const auto runs = db.prepare(trace_runs_query).all([](const sql::Row& r) { return r.int64(0); });
+  for (const auto run : runs) all += digest(db, traces_query(run), 3, true, bytes);
+  crypto_generichash_state state;
+  crypto_generichash_init(&state, nullptr, 0, 32);
+  crypto_generichash_update(&state, reinterpret_cast<const unsigned char*>(all.data()), all.size());
+  unsigned char out[32];
+  crypto_generichash_final(&state, out, sizeof out);
+  char hex[65];
+  sodium_bin2hex(hex, sizeof hex, out, sizeof out);
+  return hex;
+}
 
 }  // namespace
 
@@ -147,6 +166,9 @@ StoreMigrationReport migrate_store(const std::filesystem::path& from, const std:
   }
   sqlite::Database src(from.string(), SQLITE_OPEN_READONLY);
   postgres::Database dst(to_url);
+  // A large lab takes longer than the server's 60 s bounds on a statement and an idle
+  // transaction (the digests of the SQLite side run inside the PostgreSQL transaction).
+  dst.exec("SET statement_timeout = 0; SET idle_in_transaction_session_timeout = 0", "lifting the timeouts");
   src.begin(sql::TransactionKind::deferred);   // one snapshot of the source
   sql::Transaction tx(dst);
   for (const auto& t : tables_of(src)) {
@@ -167,9 +189,9 @@ StoreMigrationReport migrate_store(const std::filesystem::path& from, const std:
   }
   std::int64_t source_bytes = 0, target_bytes = 0;
   report.runs_digest = digest(src, runs_query, 6, false);
-  report.traces_digest = digest(src, traces_query, 3, true, &source_bytes);
+  report.traces_digest = traces_digest(src, &source_bytes);
   const std::string runs_back = digest(dst, runs_query, 6, false);
-  const std::string traces_back = digest(dst, traces_query, 3, true, &target_bytes);
+  const std::string traces_back = traces_digest(dst, &target_bytes);
   if (runs_back != report.runs_digest) throw StoreError("the runs read back from PostgreSQL differ from SQLite's");
   if (traces_back != report.traces_digest || target_bytes != source_bytes)
     throw StoreError("the traces read back from PostgreSQL differ from SQLite's");

@@ -245,4 +245,22 @@ TEST(PostgresHelper, ALostConnectionIsResetOutsideATransactionAndFailsTheTransac
   EXPECT_EQ(db.row<std::int64_t>("SELECT count(*) FROM t"), before);  // nothing of the transaction stands
 }
 
+TEST(PostgresHelper, AWriterWhoseLockWaitTimesOutIsLeftUsable) {
+  lab_test::PostgresDatabase pg;
+  postgres::Database a(pg.url()), b(pg.url());
+  a.exec("CREATE TABLE t (x BIGINT)", "create");
+  auto hold = std::make_unique<sql::Transaction>(a);   // a holds the writers' lock
+  b.exec("SET statement_timeout = 200", "a short statement timeout");
+  EXPECT_THROW(sql::Transaction t(b), sql::Error);      // b's wait for it times out
+  EXPECT_FALSE(b.in_transaction()) << "BEGIN's transaction was left open";
+  hold->commit();
+  hold.reset();
+  {
+    sql::Transaction t(b);
+    b.run("INSERT INTO t VALUES (1)");
+    t.commit();
+  }
+  EXPECT_EQ(a.row<std::int64_t>("SELECT count(*) FROM t"), 1);
+}
+
 }  // namespace

@@ -19,6 +19,8 @@
 #include <atomic>
 #include <functional>
 #include <memory>
+#include <mutex>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -115,8 +117,10 @@ class App {
   // The station's link for this server (cluster_store.h): nullopt when taken, else the server
   // that holds it. Without a cluster (tests), always taken. A store error takes it (logged):
   // the link is the station's only way in.
-  std::optional<std::string> claim_station_link(std::int64_t station_id);
-  void release_station_link(std::int64_t station_id);
+  // *claim: this claim's number, for its release.
+  std::optional<std::string> claim_station_link(std::int64_t station_id, std::uint64_t* claim);
+  // Releases the link, unless a newer claim of the station (a reconnection) replaced this one.
+  void release_station_link(std::int64_t station_id, std::uint64_t claim);
 
   // The headers every answer carries (Content-Security-Policy, Referrer-Policy, ...); also for
   // the answers the network layer makes itself (413, 414, 431).
@@ -135,6 +139,8 @@ class App {
   // A stream upgrade for a session that has ended (here or on a server since gone): the text
   // of its final "stopped" event, when the caller may watch the session; nullopt otherwise.
   std::optional<std::string> ended_stream(const Request& request, const RequestContext& context);
+  // Whether the request's path is /api/sessions/{id}/stream with a session id.
+  bool is_session_stream(const Request& request) const;
 
   // The physical rigs (null on a server without any): rig routes answer 404 "no physical rig".
   void set_rigs(RigManager* rigs);
@@ -175,6 +181,11 @@ class App {
   std::shared_ptr<const SecurityPolicy> security_policy_;
   std::unique_ptr<LtiTool> lti_;       // the LTI 1.3 tool (its keys, logins, launches)
   std::unique_ptr<Lab> lab_;           // what the handlers use
+  // The newest claim of each station's link on this server (claim_station_link): only that
+  // claim's end releases it, not that of a link it replaced.
+  std::mutex station_claims_mutex_;
+  std::map<std::int64_t, std::uint64_t> station_claims_;
+  std::uint64_t next_station_claim_ = 0;
 };
 
 // Percent-decoding of a URL path or query component; nullopt for a malformed escape.
