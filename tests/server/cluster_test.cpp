@@ -16,6 +16,8 @@
 
 #include <atomic>
 #include <filesystem>
+#include <map>
+#include <mutex>
 #include <set>
 #include <thread>
 
@@ -159,24 +161,30 @@ TEST_P(ClusterOn, TwoServersClaimingJobsAtOnceTakeEachOnceAndADeadOnesJobsComeBa
   for (int i = 0; i < kJobs; ++i) one->courses().create_regrade_job(assignment, prof, i);
   std::mutex mutex;
   std::multiset<std::int64_t> claimed;
+  std::map<std::string, int> by_server;
   std::vector<std::thread> runners;
   for (int t = 0; t < 4; ++t) {
     runners.emplace_back([&, t] {
       Store& s = t % 2 == 0 ? *one : *two;
-      while (auto job = s.courses().claim_next_job(t % 2 == 0 ? "a" : "b")) {
+      const std::string server = t % 2 == 0 ? "a" : "b";
+      while (auto job = s.courses().claim_next_job(server)) {
         std::lock_guard lock(mutex);
         claimed.insert(job->id);
+        ++by_server[server];
       }
     });
   }
   for (auto& r : runners) r.join();
   EXPECT_EQ(claimed.size(), static_cast<std::size_t>(kJobs));
   EXPECT_EQ(std::set<std::int64_t>(claimed.begin(), claimed.end()).size(), static_cast<std::size_t>(kJobs));  // none twice
+  // Server a holds some for certain (the race above may have given it none on a slow machine).
+  for (int i = 0; i < 5; ++i) one->courses().create_regrade_job(assignment, prof, 100 + i);
+  while (one->courses().claim_next_job("a")) ++by_server["a"];
   // Server a dies holding its jobs: they are queued again when it is reaped, not before.
   EXPECT_EQ(two->courses().requeue_running_jobs(), 0);   // both servers are registered: nothing to take
   two->cluster().renew_lease("a", 100);
   const auto r = two->cluster().reap_server("a", "gone", 200);
-  EXPECT_GT(r.jobs_requeued, 0);
+  EXPECT_EQ(r.jobs_requeued, by_server["a"]);
   int again = 0;
   while (two->courses().claim_next_job("b")) ++again;
   EXPECT_EQ(again, r.jobs_requeued);
