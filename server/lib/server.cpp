@@ -57,14 +57,20 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   // Messages queued for the station (acks, starts, changes, stops); past it the link is ended.
   static constexpr std::size_t kMaxQueued = 8192;
 
-  StationSocket(tcp::socket&& socket, App& app, std::int64_t station_id, std::shared_ptr<void> ticket)
-      : ws_(std::move(socket)), timer_(ws_.get_executor()), app_(app), id_(station_id), ticket_(std::move(ticket)) {}
+  // `handlers`: where the link's database work runs (taking the station's link may wait for
+  // the database's write lock), never on this network thread.
+  StationSocket(tcp::socket&& socket, App& app, net::io_context& handlers, std::int64_t station_id, std::shared_ptr<void> ticket)
+      : ws_(std::move(socket)), timer_(ws_.get_executor()), app_(app), handlers_(handlers), id_(station_id),
+        ticket_(std::move(ticket)) {}
 
   void run(Request req) {
     beast::error_code ec;
     beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
     auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::server);
-    timeouts.idle_timeout = std::chrono::seconds(20);   // a station that answers no ping for 20 s is gone
+    // A station silent for 20 s (not even a pong) is gone. keep_alive_pings: without them Beast
+    // (1.81) ends the link 20 s after the handshake whatever it read (boostorg/beast#2716).
+    timeouts.idle_timeout = std::chrono::seconds(20);
+    timeouts.keep_alive_pings = true;
     ws_.set_option(timeouts);
     ws_.read_message_max(kMaxStationMessageBytes);
     ws_.set_option(websocket::stream_base::decorator(
@@ -103,12 +109,37 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
       return refuse("this station speaks station protocol " + std::to_string(hello.protocol) + " (maglev-lab " + hello.software +
                     "); this server speaks protocol " + std::to_string(kStationProtocol) + " (maglev-lab " +
                     software_version() + "): update one of them");
-    // One server holds a station's link at a time (docs/scale-out.md).
-    if (const auto holder = app_.claim_station_link(id_, &claim_))
+    // One server holds a station's link at a time (docs/scale-out.md): taken in the database on
+    // a handler thread, then the link goes on here.
+    net::post(handlers_, [self = shared_from_this(), hello = std::move(hello)]() mutable {
+      std::optional<std::string> holder;
+      std::uint64_t claim = 0;
+      std::string failed, name;
+      try {
+        holder = self->app_.claim_station_link(self->id_, &claim);
+        if (!holder) self->app_.station_seen(self->id_, station_hello_text(hello));
+        name = self->app_.station_name(self->id_);
+      } catch (const std::exception& e) {
+        failed = config::excerpt(e.what(), 300);
+      }
+      net::post(self->ws_.get_executor(), [self, hello = std::move(hello), holder, claim, failed, name]() mutable {
+        self->on_claimed(std::move(hello), holder, claim, failed, name);
+      });
+    });
+  }
+
+  void on_claimed(StationHello hello, const std::optional<std::string>& holder, std::uint64_t claim, const std::string& failed,
+                  const std::string& name) {
+    if (!holder && claim != 0) {
+      claimed_ = true;
+      claim_ = claim;
+    }
+    if (closed_) return release_link();   // gone meanwhile
+    if (!failed.empty()) return refuse("the lab server cannot take the link now (" + failed + "); the station tries again", true);
+    if (holder)
       return refuse("this station's link is held by server " + *holder +
-                    " of this lab (its lease still runs): this link is refused; the station tries again");
-    claimed_ = true;
-    app_.station_seen(id_, station_hello_text(hello));
+                        " of this lab (its lease still runs): this link is refused; the station tries again",
+                    true);
     std::weak_ptr<StationSocket> weak = shared_from_this();
     const StationHello kept = hello;
     serial_ = app_.station_links().connected(id_, std::move(hello), unix_ms(), [weak](const std::string& why) {
@@ -116,7 +147,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
     });
     queue(station_welcome_text(software_version()));
     if (auto* rigs = app_.rigs())
-      rigs->station_connected(id_, app_.station_name(id_), kept, serial_, [weak](std::string message) {
+      rigs->station_connected(id_, name, kept, serial_, [weak](std::string message) {
         if (auto self = weak.lock())
           net::post(self->ws_.get_executor(), [self, t = std::move(message)]() mutable { self->queue(std::move(t)); });
       });
@@ -183,7 +214,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   }
 
   // A station the server does not take: the reason as a message it can show, then the close.
-  void refuse(const std::string& why) {
+  void refuse(const std::string& why, bool retry = false) {
     if (closed_) return;
     closed_ = true;
     timer_.cancel();
@@ -194,12 +225,13 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
     }
     // The reason goes after what is queued, then the close (write_next).
     closing_ = true;
-    out_.push_back(station_refusal_text(why));
+    out_.push_back(station_refusal_text(why, retry));
     if (out_.size() == 1) write_next();
   }
 
+  // On a handler thread (a database write); a newer link's claim is not undone by it.
   void release_link() {
-    if (claimed_) app_.release_station_link(id_, claim_);
+    if (claimed_) net::post(handlers_, [&app = app_, id = id_, claim = claim_] { app.release_station_link(id, claim); });
     claimed_ = false;
   }
 
@@ -216,6 +248,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   websocket::stream<beast::tcp_stream> ws_;
   net::steady_timer timer_;
   App& app_;
+  net::io_context& handlers_;
   const std::int64_t id_;
   std::shared_ptr<void> ticket_;
   beast::flat_buffer buffer_;
@@ -449,7 +482,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         return send(std::move(refusal));
       }
       stream_.expires_never();
-      std::make_shared<StationSocket>(stream_.release_socket(), app_, station, ticket_)->run(std::move(req));
+      std::make_shared<StationSocket>(stream_.release_socket(), app_, handlers_, station, ticket_)->run(std::move(req));
       return;
     }
     // A session another live server holds: its requests and streams go there (session_proxy.h).
@@ -779,6 +812,7 @@ LabServer::LabServer(const ServerOptions& options, const std::function<void(cons
       internal = "http://" + (host.find(':') != std::string::npos ? "[" + host + "]" : host) + ":" +
                  std::to_string(m.listener->port());
     }
+    m.cluster->set_own_rigs(m.rigs->own_rig_ids());
     m.cluster->start(internal);
     m.app->set_cluster(m.cluster.get());
     char lease[32];

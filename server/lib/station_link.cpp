@@ -235,8 +235,10 @@ std::string station_welcome_text(const std::string& software) {
   return json{{"type", "welcome"}, {"protocol", kStationProtocol}, {"software", software}}.dump();
 }
 
-std::string station_refusal_text(const std::string& error) {
-  return json{{"type", "refused"}, {"error", error}}.dump();
+std::string station_refusal_text(const std::string& error, bool retry) {
+  json j = {{"type", "refused"}, {"error", error}};
+  if (retry) j["retry"] = true;
+  return j.dump();
 }
 
 std::uint64_t StationRegistry::connected(std::int64_t id, StationHello hello, std::int64_t now_ms, Closer close) {

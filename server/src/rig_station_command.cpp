@@ -128,7 +128,12 @@ class Link {
   void handshake() {
     beast::get_lowest_layer(ws_).expires_never();
     auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::client);
-    timeouts.idle_timeout = std::chrono::seconds(20);   // the server pings every 5 s
+    // The server pings every 5 s; 20 s without a byte from it and the link is gone. Without
+    // keep_alive_pings, Beast (1.81) ends the link 20 s after the handshake whatever it read
+    // meanwhile (boostorg/beast#2716); with them, whatever is read restarts the count, and a
+    // quiet link gets a ping of this side's at half the time.
+    timeouts.idle_timeout = std::chrono::seconds(20);
+    timeouts.keep_alive_pings = true;
     ws_.set_option(timeouts);
     ws_.set_option(websocket::stream_base::decorator([this](websocket::request_type& req) {
       req.set(beast::http::field::authorization, "Bearer " + token_);
@@ -165,7 +170,8 @@ class Link {
     };
     const std::string type = text("type");
     if (type == "refused") {
-      ended_.refused = true;
+      // For now (another server holds the link): tried again; otherwise (revoked, another protocol) given up.
+      ended_.refused = !(j.contains("retry") && j["retry"].is_boolean() && j["retry"].get<bool>());
       const std::string error = text("error");
       return end("the server refused this station: " + (error.empty() ? std::string("(no reason)") : error));
     }

@@ -6,6 +6,7 @@
 // the station's spool completes the stored run with the station's outcome and reason.
 #include "lab_client.h"
 #include "server_process.h"
+#include "station_process.h"
 
 #include "maglev/rig/emulator.h"
 #include "maglev/server/auth.h"
@@ -159,86 +160,6 @@ class Relay {
   std::mutex mutex_;
   std::list<std::thread> pumps_;
 };
-
-// ------------------------------------------------------------------ the station and its rig
-
-maglev::rig::EmulatorOptions emulator_options(const std::string& id) {
-  maglev::rig::EmulatorOptions eo;
-  eo.preset = "cauca-lowcost";
-  eo.rig_id = id;
-  eo.document = example_document("cauca_pd_table4.json", 1.0);
-  eo.watchdog_ms = 1000;   // a loaded machine's pty stalls are not the firmware watchdog's business here
-  return eo;
-}
-
-// `maglev-lab rig-station` as a child process, its output in dir/NAME.log.
-class StationProcess {
- public:
-  StationProcess(const std::string& dir, const std::string& name, const std::string& url, const std::string& token,
-                 const std::string& rig_id, const std::string& pty, double grace_s = 2.0) {
-    token_file_ = dir + "/" + name + ".token";
-    std::ofstream(token_file_) << token << "\n";
-    rigs_file_ = dir + "/" + name + ".rigs.json";
-    std::ofstream(rigs_file_) << json{{"rigs", {{{"id", rig_id}, {"device", pty}, {"preset", "cauca-lowcost"}}}}}.dump();
-    spool = dir + "/" + name + ".spool.sqlite";
-    log = dir + "/" + name + ".log";
-    url_ = url;
-    grace_ = std::to_string(grace_s);
-    start();
-  }
-  ~StationProcess() { kill_hard(); }
-  void start() {
-    pid_ = fork();
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);   // never outlives the test (it would open the next test's ptys)
-      FILE* f = std::fopen(log.c_str(), "a");
-      if (f) {
-        dup2(fileno(f), 1);
-        dup2(fileno(f), 2);
-      }
-      // The station's missing-sample timeout is 200 periods here, as the rig tests' server's:
-      // a loaded machine delays a pty's data by tens of milliseconds now and then.
-      execl(MAGLEV_LAB_BIN, MAGLEV_LAB_BIN, "rig-station", "--server", url_.c_str(), "--token-file", token_file_.c_str(),
-            "--rigs", rigs_file_.c_str(), "--spool", spool.c_str(), "--grace-s", grace_.c_str(), "--sample-timeout-periods",
-            "200", static_cast<char*>(nullptr));
-      _exit(127);
-    }
-  }
-  void kill_hard() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-      pid_ = -1;
-    }
-  }
-  bool running() const { return pid_ > 0 && waitpid(pid_, nullptr, WNOHANG) == 0; }
-  std::string log_text() const {
-    std::ifstream in(log);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-  }
-  std::string spool, log;
-
- private:
-  std::string token_file_, rigs_file_, url_, grace_;
-  pid_t pid_ = -1;
-};
-
-// Polls GET /api/rigs until the rig is in `state`; returns its JSON (null on timeout).
-json wait_rig(HttpClient& c, const std::string& id, const std::string& state, double timeout_s = 20) {
-  const auto t0 = clock_type::now();
-  json last;
-  while (seconds_since(t0) < timeout_s) {
-    const json all = c.get("/api/rigs").js();
-    for (const auto& r : all["rigs"])
-      if (r["id"] == id) {
-        last = r;
-        if (r["state"] == state) return r;
-      }
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  ADD_FAILURE() << "rig " << id << " never became " << state << ": " << last.dump();
-  return nullptr;
-}
 
 json wait_run_ended(HttpClient& c, std::int64_t run_id, double timeout_s) {
   const auto t0 = clock_type::now();
@@ -543,4 +464,19 @@ TEST(StationSession, ALinkBackWithinTheGraceFindsNoSessionAndTheRunIsStopped) {
   EXPECT_EQ(run["samples_done"], emu.stats().commands_received);
   for (int i = 0; i < 200 && emu.sampling(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_FALSE(emu.sampling()) << "the rig is safe";
+}
+
+// A quiet link lives: a station with nothing to report stays linked past the 20 s idle
+// timeout of both ends, kept up by the server's pings (Beast without keep_alive_pings ended
+// every link 20 s after its handshake, whatever it read meanwhile).
+TEST(StationSession, AQuietLinkStaysUpPastTheIdleTimeout) {
+  StationLab lab;
+  maglev::rig::Emulator emu{emulator_options("cauca-1")};
+  emu.start();
+  StationProcess st(lab.dir, "room-1", lab.url(lab.s.port()), lab.add_station("room-1"), "cauca-1", emu.pty_path());
+  ASSERT_FALSE(wait_rig(lab.ana, "cauca-1@room-1", "online").is_null()) << st.log_text();
+  std::this_thread::sleep_for(std::chrono::seconds(26));
+  const std::string log = st.log_text();
+  EXPECT_EQ(log.find("link was lost"), std::string::npos) << log;
+  EXPECT_EQ(wait_rig(lab.ana, "cauca-1@room-1", "online", 1.0)["state"], "online");
 }

@@ -44,7 +44,10 @@ StationHello parse_station_hello(const std::string& text);
 std::string station_hello_text(const StationHello& hello);
 // What the server answers: welcome, or the refusal that names why (a station of another protocol).
 std::string station_welcome_text(const std::string& software);
-std::string station_refusal_text(const std::string& error);
+// `retry`: the refusal is for now (another lab server holds the station's link, the database
+// is unreachable): the station tries again; without it the station gives up (revoked, another
+// protocol).
+std::string station_refusal_text(const std::string& error, bool retry = false);
 
 // A message of a station after its hello, parsed and bounded (parse_station_message throws
 // std::invalid_argument naming the field). Those about a run carry `seq`, the station's spool
