@@ -56,8 +56,11 @@ target_include_directories(rig_server_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/
 target_link_libraries(rig_server_tests PRIVATE maglev_server maglev_rig_emulator_lib maglev_test_paths GTest::gtest_main
                       maglev_warnings)
 add_dependencies(rig_server_tests maglev-lab maglev-rig-emulator)
+# cluster_station_test.cpp runs two servers on the PostgreSQL fixture's cluster, behind nginx.
 gtest_discover_tests(rig_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE
-                     ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations")
+                     ENVIRONMENT "MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations"
+                     ENVIRONMENT_MODIFICATION "MAGLEV_TEST_POSTGRESQL_STATE=set:${MAGLEV_PG_STATE}"
+                     FIXTURES_REQUIRED postgresql)
 
 # Browser tests (tests/web): Debian's chromium driven by playwright-core against the real server
 # on a loopback port. In the release tree only (the sanitizer tree would run the same page

@@ -1,6 +1,7 @@
 // Request handling of the lab server: the router, authentication and the CSRF checks, and the
 // one place where every error becomes an answer. The handlers are in routes/, a file per resource.
 #include "maglev/server/api.h"
+#include "maglev/server/rig_manager.h"
 #include "maglev/server/station_store.h"
 #include "maglev/control/version.h"
 
@@ -355,17 +356,17 @@ std::optional<std::string> session_id_of(std::string_view target) {
 
 namespace {
 
-// The station of a request about a station rig (rig@station): /api/rigs/{rig@station}[/...], or
-// POST /api/sessions whose body names such a rig. Those live on the server holding the
-// station's link.
-std::optional<std::string> station_of(const Request& req, std::string_view path) {
+// The rig a request is about: /api/rigs/{id}[/...], or POST /api/sessions whose body names a
+// rig. A station rig's (rig@station) live on the server holding the station's link; a server's
+// own rig's on that server.
+std::optional<std::string> rig_of(const Request& req, std::string_view path) {
   std::string rig;
   constexpr std::string_view rigs = "/api/rigs/";
   if (path.rfind(rigs, 0) == 0) {
     const auto rest = path.substr(rigs.size());
     rig = std::string(rest.substr(0, rest.find('/')));
     for (auto at = rig.find("%40"); at != std::string::npos; at = rig.find("%40")) rig.replace(at, 3, "@");
-  } else if (path == "/api/sessions" && req.method() == http::verb::post && req.body().find('@') != std::string::npos) {
+  } else if (path == "/api/sessions" && req.method() == http::verb::post && req.body().find("\"rig\"") != std::string::npos) {
     try {
       const auto body = config::parse_json_text(req.body());
       if (body.is_object() && body.contains("rig") && body["rig"].is_string()) rig = body["rig"].get<std::string>();
@@ -373,11 +374,8 @@ std::optional<std::string> station_of(const Request& req, std::string_view path)
       return std::nullopt;   // answered here: the parse error names what is wrong
     }
   }
-  const auto at = rig.rfind('@');
-  if (at == std::string::npos) return std::nullopt;
-  std::string station = rig.substr(at + 1);
-  if (!check_station_name(station).empty()) return std::nullopt;
-  return station;
+  if (rig.empty() || rig.size() > 200) return std::nullopt;
+  return rig;
 }
 
 }  // namespace
@@ -385,13 +383,22 @@ std::optional<std::string> station_of(const Request& req, std::string_view path)
 std::optional<InternalAddress> App::proxy_target(const Request& req) {
   if (!lab_->cluster || req.find(kHopHeader) != req.end()) return std::nullopt;
   const std::string_view target(req.target().data(), req.target().size());
-  if (const auto station = station_of(req, target.substr(0, target.find('?')))) {
+  if (const auto rig = rig_of(req, target.substr(0, target.find('?')))) {
     try {
-      const auto holder = lab_->store.cluster().station_link_holder(*station, unix_ms());
+      const auto at = rig->rfind('@');
+      std::optional<ServerRecord> holder;
+      if (at != std::string::npos) {
+        const std::string station = rig->substr(at + 1);
+        if (!check_station_name(station).empty()) return std::nullopt;
+        holder = lab_->store.cluster().station_link_holder(station, unix_ms());
+      } else if (!lab_->rigs || !lab_->rigs->has(*rig)) {
+        holder = lab_->store.cluster().rig_server(*rig, unix_ms());   // another server's own rig
+      }
       if (!holder || holder->id == lab_->cluster->id()) return std::nullopt;
       return parse_internal_url(holder->internal_url);
     } catch (const std::exception& e) {
-      std::fprintf(stderr, "maglev-lab: cannot look up station %s: %s\n", station->c_str(), config::excerpt(e.what(), 400).c_str());
+      std::fprintf(stderr, "maglev-lab: cannot look up the server of rig %s: %s\n", config::excerpt(*rig, 200).c_str(),
+                   config::excerpt(e.what(), 400).c_str());
       return std::nullopt;
     }
   }

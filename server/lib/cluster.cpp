@@ -85,6 +85,7 @@ void ClusterMember::start(const std::string& internal_url) {
   const std::int64_t now = unix_ms();
   store_.cluster().register_server(
       {id_, internal_url_, maglev::software_version(), now, now + static_cast<std::int64_t>(lease_s_ * 1000.0)});
+  if (!own_rigs_.empty()) store_.cluster().serve_rigs(id_, own_rigs_);
   registered_ = true;
   thread_ = std::thread([this] {
     name_this_thread("mlab-cluster");
@@ -109,6 +110,7 @@ void ClusterMember::housekeep() {
       // ended its runs: it comes back under the same id; its sessions' runs stay aborted.
       if (log_) log_("cluster: this server's lease had run out and other servers ended its live runs; registering again");
       cluster.register_server({id_, internal_url_, maglev::software_version(), now, now + static_cast<std::int64_t>(lease_s_ * 1000.0)});
+      if (!own_rigs_.empty()) cluster.serve_rigs(id_, own_rigs_);
     }
     reap(now);
   } catch (const std::exception& e) {

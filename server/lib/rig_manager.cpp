@@ -4,6 +4,7 @@
 #include "maglev/config/json_text.h"
 #include "maglev/control/version.h"
 #include "maglev/server/station_store.h"
+#include "maglev/server/wall_clock.h"
 #include "station_source.h"
 #include "thread_name.h"
 
@@ -31,6 +32,13 @@ bool same_experiment(const json& a, const json& b) {
   return true;
 }
 
+// What the store keeps of a rig: whether it is in service, and its queue.
+std::string stored_state(bool in_service, const RigQueue& q, clock_type::time_point now, std::int64_t now_ms) {
+  return json{{"in_service", in_service}, {"queue", q.snapshot(now, now_ms)}}.dump();
+}
+
+void log_line(const std::string& line) { std::fprintf(stderr, "maglev-lab: %s\n", line.c_str()); }
+
 }  // namespace
 
 struct RigManager::Rig {
@@ -49,9 +57,13 @@ struct RigManager::Rig {
   bool in_service = true;
   RigQueue queue;
   std::shared_ptr<LabSession> session;      // the live session on the rig, if any
+  clock_type::time_point refreshed{};       // when queue and in_service were last read from the store
+  std::string store_trouble;                // the last store failure of the background refresh ("" none)
 
   Rig(rig::RigConfig c, double idle_s) : config(std::move(c)), queue(config.slot_s, idle_s) {}
   bool own() const { return station.empty(); }
+  // The rig's sessions run on this server: its own, or a station whose link it holds.
+  bool here() const { return own() || station_up; }
   bool online() const { return station_up && version_mismatch.empty() && remote.value("state", "offline") != "offline"; }
   std::string offline_reason() const {
     if (!station_up) return station_reason;
@@ -108,6 +120,13 @@ RigManager::RigManager(std::vector<rig::RigConfig> rigs, SessionManager& session
     });
   }
   // The registered stations' rigs, offline until their station connects (from its last hello).
+  load_stations();
+  housekeeping_ = std::thread([this] { housekeeping(); });
+}
+
+RigManager::~RigManager() { shutdown(); }
+
+void RigManager::load_stations() {
   try {
     for (const auto& st : store_.stations().list_stations()) {
       if (st.revoked_at_ms || st.last_hello.empty()) continue;
@@ -122,10 +141,7 @@ RigManager::RigManager(std::vector<rig::RigConfig> rigs, SessionManager& session
   } catch (const std::exception& e) {
     std::fprintf(stderr, "maglev-lab: the rig stations could not be read: %s\n", config::excerpt(e.what(), 300).c_str());
   }
-  housekeeping_ = std::thread([this] { housekeeping(); });
 }
-
-RigManager::~RigManager() { shutdown(); }
 
 void RigManager::shutdown() {
   if (stopping_.exchange(true)) return;
@@ -153,6 +169,21 @@ RigManager::Rig& RigManager::find(const std::string& id) {
   for (auto& r : rigs_)
     if (r->config.id == id) return *r;
   throw DomainError(ErrorKind::not_found, "no physical rig '" + config::excerpt(id) + "' on this server (GET /api/rigs lists them)");
+}
+
+bool RigManager::has(const std::string& id) const {
+  std::lock_guard lock(rigs_mutex_);
+  for (const auto& r : rigs_)
+    if (r->config.id == id) return true;
+  return false;
+}
+
+std::vector<std::string> RigManager::own_rig_ids() const {
+  std::lock_guard lock(rigs_mutex_);
+  std::vector<std::string> out;
+  for (const auto& r : rigs_)
+    if (r->own()) out.push_back(r->config.id);
+  return out;
 }
 
 json RigManager::describe_locked(const Rig& r, const User& viewer) const {
@@ -197,7 +228,7 @@ json RigManager::list(const User& viewer) {
   json out = json::array();
   for (Rig* r : all_rigs()) {
     std::lock_guard lock(r->mutex);
-    settle(*r);
+    settle(*r, true);
     out.push_back(describe_locked(*r, viewer));
   }
   return out;
@@ -206,28 +237,106 @@ json RigManager::list(const User& viewer) {
 json RigManager::describe(const User& viewer, const std::string& rig_id) {
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
-  settle(r);
+  settle(r, true);
   return describe_locked(r, viewer);
 }
 
 json RigManager::join(const User& user, const std::string& rig_id) {
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
-  settle(r);
-  if (!r.in_service) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is out of service; its queue is closed");
-  r.queue.join(user.id, user.username, clock_type::now());
+  settle(r, true);
+  change(r, [&] {
+    if (!r.in_service) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is out of service; its queue is closed");
+    r.queue.join(user.id, user.username, clock_type::now());
+  });
   return describe_locked(r, user);
 }
 
-void RigManager::settle(Rig& r) {
+void RigManager::refresh(Rig& r, bool fresh) {
+  const auto now = clock_type::now();
+  if (!fresh && now - r.refreshed < std::chrono::seconds(1)) return;
+  const std::string stored = store_.stations().rig_queue(r.config.id);
+  r.refreshed = now;
+  if (stored.empty()) return;   // nothing stored yet: this server's copy is the state
+  try {
+    const json j = json::parse(stored);
+    RigQueue q = r.queue;
+    q.restore(j.at("queue"), now, unix_ms());
+    const bool in_service = j.at("in_service").get<bool>();
+    r.queue = std::move(q);
+    r.in_service = in_service;
+  } catch (const std::exception& e) {
+    // Unreadable (another version's, or damaged): the next change writes this server's copy over it.
+    log_line("rig " + r.config.id + ": its stored queue is not read (" + config::excerpt(e.what(), 200) +
+             "); the next change stores this server's");
+  }
+}
+
+void RigManager::change(Rig& r, const std::function<void()>& edit) {
+  const RigQueue queue = r.queue;
+  const bool in_service = r.in_service;
+  try {
+    const auto now = clock_type::now();
+    const std::int64_t now_ms = unix_ms();
+    store_.stations().update_rig_queue(
+        r.config.id,
+        [&](const std::string& stored) {
+          r.queue = queue;
+          r.in_service = in_service;
+          if (!stored.empty()) {
+            try {
+              const json j = json::parse(stored);
+              r.queue.restore(j.at("queue"), now, now_ms);
+              r.in_service = j.at("in_service").get<bool>();
+            } catch (const std::exception&) {
+              r.queue = queue;   // unreadable: this server's copy replaces it
+              r.in_service = in_service;
+            }
+          }
+          const std::string before = stored_state(r.in_service, r.queue, now, now_ms);
+          edit();
+          const std::string after = stored_state(r.in_service, r.queue, now, now_ms);
+          return after == before && !stored.empty() ? stored : after;
+        },
+        now_ms);
+    r.refreshed = now;
+  } catch (...) {
+    r.queue = queue;
+    r.in_service = in_service;
+    throw;
+  }
+}
+
+void RigManager::settle(Rig& r, bool fresh) {
+  refresh(r, fresh);
+  const auto now = clock_type::now();
+  std::vector<RigQueue::Release> released;
   if (r.session && !r.session->live()) {
     const auto s = std::move(r.session);
     r.session.reset();
-    r.queue.set_active(false, clock_type::now());
     // The browser gone (no viewer for rig_viewer_timeout_s): its holder has left, the slot goes on.
-    if (s->end_reason().rfind("no viewer", 0) == 0) r.queue.leave(s->owner_id(), clock_type::now());
+    if (s->end_reason().rfind("no viewer", 0) == 0)
+      change(r, [&] {
+        if (auto rel = r.queue.leave(s->owner_id(), now)) released.push_back(*rel);
+      });
   }
-  if (auto rel = r.queue.expire(clock_type::now())) release(r, *rel);
+  // The rig's sessions run here and none does: its holder is idle from now (the session ended,
+  // or ran on a server that has died).
+  if (r.here() && !r.session && r.queue.active()) change(r, [&] { r.queue.set_active(false, now); });
+  if (RigQueue probe = r.queue; probe.expire(now))
+    change(r, [&] {
+      if (auto rel = r.queue.expire(now)) released.push_back(*rel);
+    });
+  for (const auto& rel : released) release(r, rel);
+  // The slot of the session's owner ended on another server: the session ends here.
+  if (r.session && r.session->live()) {
+    const auto holder = r.queue.holder();
+    const std::int64_t owner = r.session->owner_id();
+    if (!holder || holder->user_id != owner) {
+      const auto last = r.queue.last_release();
+      release(r, {owner, last && last->user_id == owner ? last->reason : "the slot was ended on another lab server"});
+    }
+  }
 }
 
 void RigManager::release(Rig& r, const RigQueue::Release& why) {
@@ -246,9 +355,13 @@ void RigManager::release(Rig& r, const RigQueue::Release& why) {
 json RigManager::leave(const User& user, const std::string& rig_id) {
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
-  settle(r);
-  if (r.queue.position(user.id) < 0) throw DomainError(ErrorKind::conflict, "you are not in the queue of rig " + rig_id);
-  if (auto rel = r.queue.leave(user.id, clock_type::now())) release(r, *rel);
+  settle(r, true);
+  std::optional<RigQueue::Release> rel;
+  change(r, [&] {
+    if (r.queue.position(user.id) < 0) throw DomainError(ErrorKind::conflict, "you are not in the queue of rig " + rig_id);
+    rel = r.queue.leave(user.id, clock_type::now());
+  });
+  if (rel) release(r, *rel);
   return describe_locked(r, user);
 }
 
@@ -256,8 +369,12 @@ json RigManager::end_slot(const User& instructor, const std::string& rig_id) {
   if (instructor.role == Role::student) throw DomainError(ErrorKind::forbidden, "this needs the instructor role");
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
-  auto rel = r.queue.end_slot(clock_type::now(), "ended by " + instructor.username);
-  if (!rel) throw DomainError(ErrorKind::conflict, "nobody holds rig " + rig_id + " now");
+  settle(r, true);
+  std::optional<RigQueue::Release> rel;
+  change(r, [&] {
+    rel = r.queue.end_slot(clock_type::now(), "ended by " + instructor.username);
+    if (!rel) throw DomainError(ErrorKind::conflict, "nobody holds rig " + rig_id + " now");
+  });
   release(r, *rel);
   return describe_locked(r, instructor);
 }
@@ -266,11 +383,17 @@ json RigManager::set_in_service(const User& instructor, const std::string& rig_i
   if (instructor.role == Role::student) throw DomainError(ErrorKind::forbidden, "this needs the instructor role");
   Rig& r = find(rig_id);
   std::lock_guard lock(r.mutex);
-  if (!in_service && r.in_service) {
-    if (auto h = r.queue.holder()) release(r, {h->user_id, "rig taken out of service by " + instructor.username});
-    r.queue.clear(clock_type::now());
-  }
-  r.in_service = in_service;
+  settle(r, true);
+  std::optional<RigQueue::Entry> holder;
+  change(r, [&] {
+    holder.reset();
+    if (!in_service && r.in_service) {
+      holder = r.queue.holder();
+      r.queue.clear(clock_type::now());
+    }
+    r.in_service = in_service;
+  });
+  if (holder) release(r, {holder->user_id, "rig taken out of service by " + instructor.username});
   return describe_locked(r, instructor);
 }
 
@@ -293,7 +416,7 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
                                                        config::Experiment experiment, bool start) {
   Rig& r = find(rig_id);
   std::unique_lock lock(r.mutex);
-  settle(r);
+  settle(r, true);
   if (!r.in_service) throw DomainError(ErrorKind::conflict, "rig " + rig_id + " is out of service");
   const auto holder = r.queue.holder();
   if (!holder || holder->user_id != user.id)
@@ -326,9 +449,15 @@ std::shared_ptr<LabSession> RigManager::create_session(const User& user, const s
     }
     auto source = std::make_unique<StationSource>(hub_, r.station_id, r.config.id, r.local_id, experiment.sample_time_s,
                                                   std::pair{lo.get<double>(), hi.get<double>()});
+    // The slot is taken in the store first: it may have ended on another server meanwhile.
+    change(r, [&] {
+      const auto h = r.queue.holder();
+      if (!r.in_service || !h || h->user_id != user.id)
+        throw DomainError(ErrorKind::conflict, "rig " + rig_id + ": your slot ended meanwhile");
+      r.queue.set_active(true, clock_type::now());
+    });
     std::shared_ptr<LabSession> s = sessions_.create(user, std::move(experiment), std::move(source), false);
     r.session = s;
-    r.queue.set_active(true, clock_type::now());
     lock.unlock();
     if (start) s->start();
     return s;
@@ -447,10 +576,26 @@ void RigManager::station_gone(std::int64_t station_id, std::uint64_t serial, con
 
 void RigManager::housekeeping() {
   name_this_thread("mlab-stations");
+  auto stations_read = clock_type::now();
   while (!stopping_) {
+    // Stations registered, or first linked to another server, since: their rigs are listed
+    // here too (offline here; GET /api/rigs shows them as their link's holder does).
+    if (clock_type::now() - stations_read > std::chrono::seconds(5)) {
+      load_stations();
+      stations_read = clock_type::now();
+    }
     for (Rig* r : all_rigs()) {
       std::lock_guard lock(r->mutex);
-      settle(*r);
+      try {
+        settle(*r, false);
+        r->store_trouble.clear();
+      } catch (const std::exception& e) {
+        // Said once until it clears: the rig keeps its copy, and the next round tries again.
+        if (std::string why = config::excerpt(e.what(), 300); why != r->store_trouble) {
+          log_line("rig " + r->config.id + ": its queue could not be kept in the store: " + why);
+          r->store_trouble = why;
+        }
+      }
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }

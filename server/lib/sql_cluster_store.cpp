@@ -66,6 +66,7 @@ class SqlClusterStore final : public ClusterStore {
       db->run("UPDATE grading_jobs SET status = 'queued', server_id = NULL WHERE status = 'running' AND server_id = ?", id);
       db->run("DELETE FROM live_sessions WHERE server_id = ?", id);
       db->run("DELETE FROM station_links WHERE server_id = ?", id);
+      db->run("DELETE FROM server_rigs WHERE server_id = ?", id);
       db->run("DELETE FROM lab_servers WHERE id = ?", id);
       tx.commit();
     });
@@ -99,6 +100,7 @@ class SqlClusterStore final : public ClusterStore {
       out.sessions = static_cast<int>(db->row<std::int64_t>("SELECT count(*) FROM live_sessions WHERE server_id = ?", id));
       db->run("DELETE FROM live_sessions WHERE server_id = ?", id);
       db->run("DELETE FROM station_links WHERE server_id = ?", id);
+      db->run("DELETE FROM server_rigs WHERE server_id = ?", id);
       db->run("DELETE FROM lab_servers WHERE id = ?", id);
       tx.commit();
       return out;
@@ -198,6 +200,37 @@ class SqlClusterStore final : public ClusterStore {
           "WHERE r.name = ? AND s.lease_until_ms > ?",
           station_name, now_ms,
           [](const Row& r) { return ServerRecord{r.text(0), r.text(1), r.text(2), r.int64(3), r.int64(4)}; });
+    });
+  }
+
+  void serve_rigs(const std::string& server_id, const std::vector<std::string>& rigs) override {
+    guarded("serve_rigs", [&] {
+      auto db = writer_.lock();
+      Transaction tx(*db);
+      for (const auto& rig : rigs)
+        db->run("INSERT INTO server_rigs (rig, server_id) VALUES (?, ?) "
+                "ON CONFLICT (rig) DO UPDATE SET server_id = excluded.server_id",
+                rig, server_id);
+      tx.commit();
+    });
+  }
+
+  std::optional<ServerRecord> rig_server(const std::string& rig, std::int64_t now_ms) override {
+    return guarded("rig_server", [&] {
+      return reader_.lock()->first(
+          "SELECT s.id, s.internal_url, s.software_version, s.started_at_ms, s.lease_until_ms FROM server_rigs r "
+          "JOIN lab_servers s ON s.id = r.server_id WHERE r.rig = ? AND s.lease_until_ms > ?",
+          rig, now_ms, [](const Row& r) { return ServerRecord{r.text(0), r.text(1), r.text(2), r.int64(3), r.int64(4)}; });
+    });
+  }
+
+  std::vector<ServerRecord> servers_with_rigs(const std::string& except, std::int64_t now_ms) override {
+    return guarded("servers_with_rigs", [&] {
+      return reader_.lock()->all(
+          "SELECT id, internal_url, software_version, started_at_ms, lease_until_ms FROM lab_servers s "
+          "WHERE s.id <> ? AND s.lease_until_ms > ? AND (EXISTS (SELECT 1 FROM station_links l WHERE l.server_id = s.id) "
+          "OR EXISTS (SELECT 1 FROM server_rigs r WHERE r.server_id = s.id)) ORDER BY id",
+          except, now_ms, [](const Row& r) { return ServerRecord{r.text(0), r.text(1), r.text(2), r.int64(3), r.int64(4)}; });
     });
   }
 

@@ -78,6 +78,29 @@ class SqlStationStore final : public StationStore {
     });
   }
 
+  std::string rig_queue(const std::string& rig) override {
+    return guarded("rig_queue of " + rig, [&] {
+      return reader_.lock()->one<std::string>("SELECT state FROM rig_queues WHERE rig = ?", rig).value_or("");
+    });
+  }
+
+  std::string update_rig_queue(const std::string& rig, const std::function<std::string(const std::string&)>& change,
+                               std::int64_t now_ms) override {
+    return guarded("update_rig_queue of " + rig, [&] {
+      auto db = writer_.lock();
+      Transaction tx(*db);
+      const std::string before = db->one<std::string>("SELECT state FROM rig_queues WHERE rig = ?", rig).value_or("");
+      std::string after = change(before);
+      if (after != before) {
+        db->run("INSERT INTO rig_queues (rig, state, updated_at_ms) VALUES (?, ?, ?) "
+                "ON CONFLICT (rig) DO UPDATE SET state = excluded.state, updated_at_ms = excluded.updated_at_ms",
+                rig, after, now_ms);
+        tx.commit();
+      }
+      return after;
+    });
+  }
+
  private:
   Connection& writer_;
   Connection& reader_;

@@ -8,6 +8,9 @@
 #include "maglev/server/cluster.h"
 #include "maglev/server/cluster_store.h"
 #include "maglev/server/course_store.h"
+#include "maglev/server/rig_manager.h"
+#include "maglev/server/server_metrics.h"
+#include "maglev/server/session_manager.h"
 #include "maglev/server/station_store.h"
 #include "maglev/server/store.h"
 
@@ -216,6 +219,92 @@ TEST_P(ClusterOn, OneServerHoldsAStationsLinkAtATime) {
   one->cluster().renew_lease("a", 5'000);
   one->cluster().reap_server("a", "gone", 6'000);
   EXPECT_FALSE(two->cluster().station_link_holder("room-101", 6'000));
+}
+
+// A station rig's queue is one queue for every server (RigManager on StationStore::rig_queue):
+// joined on one server, seen and changed on the other, taken out of service on either; many
+// joins at once from both servers give each student one place; and the queue outlives the
+// server that last changed it (a third server, started after the first is gone, has it).
+TEST_P(ClusterOn, ARigsQueueIsOneQueueForEveryServerAndOutlivesThem) {
+  auto one = open(), two = open();
+  const auto station = one->stations().create_station("room-101", "hash", 0);
+  one->stations().station_seen(
+      station, R"({"type":"hello","protocol":1,"software":"test","rigs":[{"id":"cauca-1","preset":"cauca-lowcost"}]})", 0);
+  ServerOptions o;
+  o.database = ":memory:";
+  ServerMetrics metrics;
+  auto sessions_a = std::make_unique<SessionManager>(*one, o, metrics);
+  SessionManager sessions_b(*two, o, metrics);
+  auto a = std::make_unique<RigManager>(std::vector<maglev::rig::RigConfig>{}, *sessions_a, *one, o);
+  RigManager b({}, sessions_b, *two, o);
+  const std::string rig = "cauca-1@room-101";
+  const User ana = *one->find_user(one->create_user("ana", Role::student, "h", 0));
+  const User ben = *one->find_user(one->create_user("ben", Role::student, "h", 0));
+  const User ida = *one->find_user(one->create_user("ida", Role::instructor, "h", 0));
+
+  EXPECT_EQ(a->join(ana, rig)["position"], 0);
+  EXPECT_EQ(b.join(ben, rig)["position"], 1) << "ben queues behind ana, though on the other server";
+  EXPECT_EQ(b.describe(ana, rig)["you_hold"], true);
+  EXPECT_EQ(a->describe(ben, rig)["holder"], "another user");
+  EXPECT_EQ(a->describe(ida, rig)["queue"], nlohmann::json::array({"ben"}));
+  EXPECT_EQ(b.join(ana, rig)["position"], 0) << "joining again on the other server keeps the place";
+
+  // The instructor ends ana's slot on a: ben holds it, on b too; he leaves on b: nobody holds it.
+  a->end_slot(ida, rig);
+  EXPECT_EQ(b.describe(ben, rig)["you_hold"], true);
+  EXPECT_EQ(b.describe(ana, rig)["position"], -1);
+  b.leave(ben, rig);
+  EXPECT_TRUE(a->describe(ida, rig)["holder"].is_null());
+  try {
+    a->leave(ben, rig);
+    ADD_FAILURE() << "left twice";
+  } catch (const DomainError& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::conflict);
+  }
+
+  // Out of service on b: closed on a as well, until it is back.
+  b.join(ana, rig);
+  b.set_in_service(ida, rig, false);
+  EXPECT_EQ(a->describe(ana, rig)["state"], "out_of_service");
+  EXPECT_EQ(a->describe(ana, rig)["position"], -1) << "taking it out of service empties the queue";
+  try {
+    a->join(ben, rig);
+    ADD_FAILURE() << "joined a rig out of service";
+  } catch (const DomainError& e) {
+    EXPECT_NE(std::string(e.what()).find("out of service"), std::string::npos) << e.what();
+  }
+  a->set_in_service(ida, rig, true);
+
+  // Twelve students join at once, half on each server: one place each, 0 to 11.
+  std::vector<User> students;
+  for (int i = 0; i < 12; ++i) {
+    const std::string name = "s" + std::to_string(i);
+    students.push_back(*one->find_user(one->create_user(name, Role::student, "h", 0)));
+  }
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t)
+    threads.emplace_back([&, t] {
+      RigManager& m = t % 2 == 0 ? *a : b;
+      for (int i = t; i < 12; i += 4) m.join(students[i], rig);
+    });
+  for (auto& t : threads) t.join();
+  std::set<int> places;
+  for (const auto& s : students) places.insert(a->describe(s, rig)["position"].get<int>());
+  EXPECT_EQ(places.size(), 12u);
+  EXPECT_EQ(*places.begin(), 0);
+  EXPECT_EQ(*places.rbegin(), 11);
+  EXPECT_EQ(b.describe(ida, rig)["queue_length"], 11);
+
+  // Server a goes; a third one, started afterwards on its own connections, has the same queue.
+  const std::string holder = b.describe(ida, rig)["holder"];
+  a.reset();
+  sessions_a.reset();
+  auto three = open();
+  SessionManager sessions_c(*three, o, metrics);
+  RigManager c({}, sessions_c, *three, o);
+  EXPECT_EQ(c.describe(ida, rig)["holder"], holder);
+  EXPECT_EQ(c.describe(ida, rig)["queue_length"], 11);
+  for (const auto& s : students) EXPECT_EQ(c.describe(s, rig)["position"], b.describe(s, rig)["position"]);
 }
 
 INSTANTIATE_TEST_SUITE_P(Engines, ClusterOn, ::testing::Values(lab_test::Engine::sqlite, lab_test::Engine::postgresql),

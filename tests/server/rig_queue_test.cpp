@@ -83,3 +83,68 @@ TEST(RigQueue, InstructorEndsTheSlotOrEmptiesTheQueue) {
   EXPECT_FALSE(q.holder());
   EXPECT_EQ(q.position(4), -1);
 }
+
+// The state every server of a cluster shares (RigQueue::snapshot, rig_manager.h): written on one
+// server's clock and read on another's (another steady clock, the same wall clock), the queue is
+// the same queue: order, holder, what is left of the slot, idleness, and when the slot runs out.
+TEST(RigQueue, ASnapshotReadOnAnotherClockIsTheSameQueue) {
+  RigQueue a(600.0, 60.0);
+  a.join(1, "ana", T0 + 10s);
+  a.join(2, "ben", T0 + 11s);
+  a.join(3, "cai", T0 + 12s);
+  a.set_active(true, T0 + 20s);
+  a.set_active(false, T0 + 30s);   // idle from 30 s
+  const std::int64_t wall_at_100s = 1'800'000'000'000;
+  const nlohmann::json snap = a.snapshot(T0 + 100s, wall_at_100s);
+  EXPECT_EQ(snap["holder"]["username"], "ana");
+  EXPECT_EQ(snap["granted_at_ms"], wall_at_100s - 90'000);
+  EXPECT_EQ(snap["idle_since_ms"], wall_at_100s - 70'000);
+  EXPECT_EQ(snap["waiting"].size(), 2u);
+
+  // Another server, whose steady clock reads 5000 s at that wall time, 2 s later.
+  const auto T1 = T0 + 5000s;
+  RigQueue b(600.0, 60.0);
+  b.restore(snap, T1 + 2s, wall_at_100s + 2000);
+  EXPECT_EQ(b.holder()->user_id, 1);
+  EXPECT_EQ(b.position(2), 1);
+  EXPECT_EQ(b.position(3), 2);
+  EXPECT_DOUBLE_EQ(b.slot_remaining_s(T1 + 2s), a.slot_remaining_s(T0 + 102s));
+  EXPECT_EQ(b.snapshot(T1 + 2s, wall_at_100s + 2000), snap) << "read back unchanged, it is written unchanged";
+  // Idle since 30 s on a's clock: the slot is released at 90 s, i.e. already at b's first look.
+  EXPECT_FALSE(a.expire(T0 + 89s));
+  const auto released = b.expire(T1 + 2s);
+  ASSERT_TRUE(released);
+  EXPECT_EQ(released->user_id, 1);
+  EXPECT_EQ(b.holder()->user_id, 2);
+  EXPECT_EQ(b.last_release()->reason, released->reason);
+  // ... and the reason reaches a third server that reads b's state.
+  RigQueue c(600.0, 60.0);
+  c.restore(b.snapshot(T1 + 3s, wall_at_100s + 3000), T0, wall_at_100s + 3000);
+  ASSERT_TRUE(c.last_release());
+  EXPECT_EQ(c.last_release()->user_id, 1);
+  EXPECT_EQ(c.holder()->user_id, 2);
+}
+
+TEST(RigQueue, ASnapshotItCannotReadChangesNothingAndSaysWhichField) {
+  RigQueue q(600.0, 60.0);
+  q.join(7, "eve", T0);
+  auto snap = q.snapshot(T0, 1000);
+  for (const char* field : {"granted_at_ms", "waiting", "active"}) {
+    auto bad = snap;
+    bad[field] = "not this";
+    try {
+      RigQueue other(600.0, 60.0);
+      other.join(9, "zed", T0);
+      other.restore(bad, T0, 1000);
+      ADD_FAILURE() << field << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+  }
+  auto bad = snap;
+  bad["waiting"] = nlohmann::json::array({{{"user_id", 3}, {"username", "x"}}});
+  RigQueue other(600.0, 60.0);
+  other.join(9, "zed", T0);
+  EXPECT_THROW(other.restore(bad, T0, 1000), std::invalid_argument);
+  EXPECT_EQ(other.holder()->user_id, 9) << "a refused snapshot leaves the queue as it was";
+}

@@ -3,6 +3,13 @@
 #include "lab.h"
 
 #include "maglev/server/rig_manager.h"
+#include "maglev/server/cluster.h"
+#include "maglev/server/cluster_store.h"
+#include "maglev/server/wall_clock.h"
+#include "../session_proxy.h"
+
+#include <cstdio>
+#include <map>
 
 namespace maglev::server {
 namespace {
@@ -14,9 +21,54 @@ RigManager& rigs_of(Lab& lab, const Call& call) {
   return *lab.rigs;
 }
 
+// In a cluster, the rigs the other servers serve (their own rigs, the stations whose links they
+// hold) as they describe them, asked with the caller's credentials: a rig listed here offline
+// (its station's link is elsewhere) is replaced by its holder's entry. A server that does not
+// answer in time leaves its rigs as this one lists them (offline, saying where the link is not).
+void gather_rigs(Lab& lab, const Call& call, json& rigs) {
+  std::vector<ServerRecord> others;
+  try {
+    others = lab.store.cluster().servers_with_rigs(lab.cluster->id(), unix_ms());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "maglev-lab: GET /api/rigs lists this server's rigs only: %s\n", config::excerpt(e.what(), 300).c_str());
+    return;
+  }
+  std::map<std::string, std::size_t> index;
+  for (std::size_t i = 0; i < rigs.size(); ++i) index[rigs[i].value("id", "")] = i;
+  for (const auto& server : others) {
+    const auto to = parse_internal_url(server.internal_url);
+    if (!to) continue;
+    const Response answer = proxy_request(call.req, *to, call.ctx.peer, std::chrono::seconds(5));
+    json theirs;
+    try {
+      if (answer.result() == http::status::ok) theirs = json::parse(answer.body()).at("rigs");
+    } catch (const std::exception&) {
+      theirs = nullptr;
+    }
+    if (!theirs.is_array()) {
+      std::fprintf(stderr, "maglev-lab: GET /api/rigs: server %s did not list its rigs (HTTP %d: %s)\n", server.id.c_str(),
+                   static_cast<int>(answer.result_int()), config::excerpt(answer.body(), 200).c_str());
+      continue;
+    }
+    for (auto& rig : theirs) {
+      if (!rig.is_object() || !rig.contains("id") || !rig["id"].is_string()) continue;
+      const std::string id = rig["id"];
+      auto it = index.find(id);
+      if (it == index.end()) {
+        index[id] = rigs.size();
+        rigs.push_back(std::move(rig));
+      } else if (rigs[it->second].value("state", "") == "offline" && rig.value("state", "") != "offline") {
+        rigs[it->second] = std::move(rig);
+      }
+    }
+  }
+}
+
 Answer list_rigs(Lab& lab, Call& call) {
   const User& u = call.need_user();
-  return reply(call, {{"rigs", lab.rigs ? lab.rigs->list(u) : json::array()}});
+  json rigs = lab.rigs ? lab.rigs->list(u) : json::array();
+  if (lab.cluster && call.req.find(kHopHeader) == call.req.end()) gather_rigs(lab, call, rigs);
+  return reply(call, {{"rigs", std::move(rigs)}});
 }
 
 Answer get_rig(Lab& lab, Call& call) {

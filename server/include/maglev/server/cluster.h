@@ -17,6 +17,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 #include <thread>
 
 namespace maglev::server {
@@ -52,6 +53,9 @@ class ClusterMember {
   // (SQLite), so every server registered before this one is dead whatever its lease says;
   // else (PostgreSQL) only those whose lease ran out. Returns the runs it aborted.
   int recover(bool alone);
+  // Before start(): this server's own rigs (--rigs), recorded as served here at start (and again
+  // when it registers anew) so that the other servers proxy their requests here.
+  void set_own_rigs(std::vector<std::string> rigs) { own_rigs_ = std::move(rigs); }
   // Registers this server at `internal_url` and starts renewing and reaping.
   void start(const std::string& internal_url);
   // A clean stop: renewing ends and the server's row goes (its sessions were ended first).
@@ -72,6 +76,7 @@ class ClusterMember {
   double lease_s_;
   Log log_;
   std::string internal_url_;
+  std::vector<std::string> own_rigs_;
   std::mutex mutex_;
   std::condition_variable wake_;
   bool stopping_ = false;

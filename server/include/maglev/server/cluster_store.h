@@ -98,6 +98,14 @@ class ClusterStore {
   virtual void release_station_link(std::int64_t station_id, const std::string& server_id) = 0;
   // The server with a running lease that holds the link of the station named station_name.
   virtual std::optional<ServerRecord> station_link_holder(const std::string& station_name, std::int64_t now_ms) = 0;
+  // -- the servers' own rigs (--rigs; migrations/0008_rig_queues.sql) -----------------------------
+  // server_id serves these rigs from now on (taking over any another server served).
+  virtual void serve_rigs(const std::string& server_id, const std::vector<std::string>& rigs) = 0;
+  // The server with a running lease that serves the own rig of this id.
+  virtual std::optional<ServerRecord> rig_server(const std::string& rig, std::int64_t now_ms) = 0;
+  // The servers with a running lease other than `except` that hold a station's link or serve
+  // own rigs: those whose rigs GET /api/rigs gathers.
+  virtual std::vector<ServerRecord> servers_with_rigs(const std::string& except, std::int64_t now_ms) = 0;
 
   // How the session of this id ended (its run is no longer running), or nullopt.
   virtual std::optional<EndedSession> ended_session(const std::string& session_id) = 0;

@@ -22,6 +22,14 @@
 // completed run of the same experiment on the simulated twin without contact events.
 // Instructors see the queue, end a slot, and take a rig out of (or back into) service. A
 // station whose link is gone shows its rigs offline with the reason and takes no new session.
+//
+// Shared state: a rig's queue and whether it is in service are kept in the database
+// (StationStore::rig_queue, migrations/0008_rig_queues.sql), not only here. Every change is one
+// write transaction that reads the stored state, changes it and stores it; reads refresh this
+// server's copy (at once for a request, every second in the background). So the servers of a
+// cluster share one queue per rig, and a queue outlives the server that held the rig: when a
+// station's link moves to another server (its holder died), that server goes on with the same
+// queue and slot (a holder without a session there is idle from then on).
 #pragma once
 
 #include "maglev/rig/rig_config.h"
@@ -35,6 +43,7 @@
 #include <nlohmann/json.hpp>
 
 #include <atomic>
+#include <functional>
 #include <map>
 #include <thread>
 #include <memory>
@@ -69,6 +78,11 @@ class RigManager {
   std::shared_ptr<LabSession> create_session(const User& user, const std::string& rig_id, config::Experiment experiment,
                                              bool start);
 
+  // Whether this server serves the rig of this id (its own rig, or a station rig it knows).
+  bool has(const std::string& rig_id) const;
+  // The ids of this server's own rigs (--rigs): in a cluster, their requests are proxied here.
+  std::vector<std::string> own_rig_ids() const;
+
   // Ends the own rigs' sessions (stopped, "server shut down"; their rigs get SAFE), stops the
   // threads.
   void shutdown();
@@ -90,12 +104,20 @@ class RigManager {
   // With rigs_mutex_ held.
   Rig* station_rig(std::int64_t station_id, const std::string& station, const std::string& rig, const std::string& preset);
   void housekeeping();   // the stations' rigs: ended sessions, slots run out (a thread)
+  void load_stations();  // the rigs of the registered stations' last hellos, those not listed yet
   std::vector<Rig*> all_rigs() const;
   nlohmann::json describe_locked(const Rig& r, const User& viewer) const;
   void release(Rig& r, const RigQueue::Release& why);   // with r.mutex held
-  // With r.mutex held: a session that has ended leaves the rig (and, ended for want of a viewer,
-  // its holder's slot); a slot that ran out is released.
-  void settle(Rig& r);
+  // With r.mutex held: the stored queue read again (`fresh`: now; else when this copy is older
+  // than a second); a session that has ended leaves the rig (and, ended for want of a viewer,
+  // its holder's slot); a slot that ran out is released; a session whose slot ended on
+  // another server is stopped. Throws StoreError when the store fails.
+  void settle(Rig& r, bool fresh);
+  // With r.mutex held: `edit` changes r.queue and r.in_service inside one write transaction on
+  // the stored state (read first). When the store fails, r is left as it was and StoreError is
+  // thrown; what `edit` throws (a DomainError) leaves both unchanged and comes through.
+  void change(Rig& r, const std::function<void()>& edit);
+  void refresh(Rig& r, bool fresh);
   bool passed_gating(const User& user, const nlohmann::json& expanded_document, const std::string& preset);
 
   SessionManager& sessions_;

@@ -4,7 +4,13 @@
 // rig) for idle_s. The next in line is granted at once. Plain logic with the time passed in, so
 // that it is tested without clocks; RigManager (rig_manager.h) owns one per rig and serializes
 // calls.
+//
+// Its state is kept in the database (RigManager, migrations/0008_rig_queues.sql) so that every
+// lab server of a cluster sees one queue per rig: snapshot() writes it with the times as Unix
+// milliseconds, restore() reads it back on this server's clock.
 #pragma once
+
+#include <nlohmann/json.hpp>
 
 #include <chrono>
 #include <cstdint>
@@ -45,6 +51,16 @@ class RigQueue {
   void set_active(bool active, clock::time_point now);
   void clear(clock::time_point now);   // everyone out (rig taken out of service)
 
+  // The queue as JSON, its times as Unix ms (now_ms is `now` on the wall clock): holder,
+  // granted_at_ms, idle_since_ms, active, waiting [{user_id, username, joined_at_ms}], and the
+  // last release (user_id, reason), so that the server running the holder's session learns why
+  // its slot ended elsewhere.
+  nlohmann::json snapshot(clock::time_point now, std::int64_t now_ms) const;
+  // Replaces the queue by a snapshot (slot_s and idle_s stay this queue's). Throws
+  // std::invalid_argument naming the field of a snapshot it cannot read, and then changes nothing.
+  void restore(const nlohmann::json& snapshot, clock::time_point now, std::int64_t now_ms);
+  std::optional<Release> last_release() const { return last_release_; }
+
   std::optional<Entry> holder() const;
   // 0 holder, 1.. waiting, -1 not in the queue.
   int position(std::int64_t user_id) const;
@@ -53,6 +69,7 @@ class RigQueue {
   double estimated_wait_s(std::int64_t user_id, clock::time_point now) const;
   double slot_remaining_s(clock::time_point now) const;   // 0 with no holder
   const std::deque<Entry>& waiting() const { return waiting_; }
+  bool active() const { return active_; }
   double slot_s() const { return slot_s_; }
   double idle_s() const { return idle_s_; }
 
@@ -65,6 +82,7 @@ class RigQueue {
   clock::time_point idle_since_{};
   bool active_ = false;
   std::deque<Entry> waiting_;
+  std::optional<Release> last_release_;
 };
 
 }  // namespace maglev::server

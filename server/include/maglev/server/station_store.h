@@ -7,6 +7,7 @@
 #include "maglev/server/store.h"
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -38,6 +39,15 @@ class StationStore {
   // Revokes it (its token stops working at once); false when there is no such live station.
   virtual bool revoke_station(std::int64_t id, std::int64_t now_ms) = 0;
   virtual void station_seen(std::int64_t id, const std::string& hello_json, std::int64_t now_ms) = 0;
+
+  // ---- the rigs' queues (migrations/0008_rig_queues.sql), shared by a cluster's servers.
+  // The stored state of the rig's queue (JSON text), "" when none is stored.
+  virtual std::string rig_queue(const std::string& rig) = 0;
+  // In one write transaction: reads the rig's state ("" when none), passes it to `change` and
+  // stores what it returns (nothing when it returns the same text). Returns what is stored
+  // after. `change` runs with the write lock held: it must not touch the store.
+  virtual std::string update_rig_queue(const std::string& rig, const std::function<std::string(const std::string&)>& change,
+                                       std::int64_t now_ms) = 0;
 };
 
 }  // namespace maglev::server
