@@ -6,6 +6,7 @@
 // the other's finish untouched; and a grading job a dead server was running is finished by the
 // survivor. Loopback only; every wait is bounded.
 #include "postgresql.h"
+#include "nginx_process.h"
 #include "server_process.h"
 
 #include <gtest/gtest.h>
@@ -23,64 +24,10 @@ using lab_test::HttpClient;
 using lab_test::json;
 using lab_test::ServerProcess;
 using lab_test::Viewer;
+using lab_test::Nginx;
+using lab_test::temp_dir;
 
 constexpr double kLeaseS = 1.5;
-
-std::string temp_dir(const std::string& what) {
-  std::string tmpl = "/tmp/maglev-" + what + "-XXXXXX";
-  return mkdtemp(tmpl.data());
-}
-
-unsigned short free_port() {
-  boost::asio::io_context ioc;
-  boost::asio::ip::tcp::acceptor a(ioc, {boost::asio::ip::make_address("127.0.0.1"), 0});
-  return a.local_endpoint().port();
-}
-
-// nginx with the repository's deploy/nginx.conf, its upstreams the given ports.
-class Nginx {
- public:
-  explicit Nginx(const std::vector<unsigned short>& servers) : dir_(temp_dir("nginx")) {
-    fs::create_directories(fs::path(dir_) / "tmp");
-    fs::copy_file(fs::path(MAGLEV_SOURCE_DIR) / "deploy" / "nginx.conf", fs::path(dir_) / "nginx.conf");
-    std::ofstream up(fs::path(dir_) / "maglev-upstreams.conf");
-    up << "upstream maglev_lab {\n";
-    for (auto p : servers) up << "  server 127.0.0.1:" << p << " max_fails=1 fail_timeout=5s;\n";
-    up << "}\n";
-    port = free_port();
-    std::ofstream(fs::path(dir_) / "maglev-listen.conf") << "listen 127.0.0.1:" << port << ";\n";
-    up.close();
-    pid_ = fork();
-    if (pid_ == 0) {
-      const std::string conf = dir_ + "/nginx.conf";
-      execlp("nginx", "nginx", "-p", dir_.c_str(), "-c", conf.c_str(), "-g", "daemon off;",
-             static_cast<char*>(nullptr));
-      _exit(127);
-    }
-    // Ready when it answers.
-    for (int i = 0; i < 100; ++i) {
-      try {
-        if (HttpClient(port).get("/healthz").status != 0) return;
-      } catch (const std::exception&) {
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    ADD_FAILURE() << "nginx did not start (is Debian's nginx installed? scripts/install-deps.sh test)";
-  }
-  ~Nginx() {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      waitpid(pid_, nullptr, 0);
-    }
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-  unsigned short port = 0;
-
- private:
-  std::string dir_;
-  pid_t pid_ = -1;
-};
 
 // Two servers on one PostgreSQL database and nginx in front; the demo accounts' passwords.
 class Cluster : public ::testing::Test {
@@ -211,7 +158,8 @@ TEST_F(Cluster, AServerKilledMidRunHasItsSessionsAbortedAfterItsLeaseAndTheOther
   const auto doomed_run = doomed.js()["run_id"].get<std::int64_t>();
   Viewer through_b(b_->port, doomed_id, c.cookie);   // proxied to a
   ASSERT_FALSE(through_b.handshake_error());
-  Viewer fine_viewer(nginx_->port, fine_id, c.cookie);
+  // Straight to b: through nginx it could be relayed by a, and a relay dies with its server.
+  Viewer fine_viewer(b_->port, fine_id, c.cookie);
   ASSERT_FALSE(fine_viewer.handshake_error());
   ASSERT_EQ(c.post("/api/sessions/" + doomed_id + "/start").status, 200);
   ASSERT_EQ(c.post("/api/sessions/" + fine_id + "/start").status, 200);
