@@ -27,6 +27,7 @@ struct Row {
   std::string paper_value;  // as printed in the paper ("" when it prints none)
   std::string note;
   std::string window_start; // metrics window start, s ("" = the whole run)
+  std::string design = "";  // the paper design run instead of the example's (from_paper), "" none
 };
 
 double metric_value(const sim::BatchRun& r, const std::string& name) {
@@ -81,12 +82,21 @@ int replicate(int argc, char** argv) {
       {"002", "CREM, sine", "quanser_crem_sine.json", "rmse_m", "mm", 1e3, "1.5104", "Table III (rig)", ""},
       {"002", "CREM, sine, Km +10 %", "quanser_crem_sine_km110.json", "mae_m", "mm", 1e3, "", "", ""},
       {"002", "CREM, sine, Km +10 %", "quanser_crem_sine_km110.json", "rmse_m", "mm", 1e3, "", "", ""},
+      // The weights read literally in SI (PLANTS.md, "Which units the paper's weights are in").
+      {"002", "CORi read in SI, steps", "quanser_cori_steps.json", "mae_m", "mm", 1e3, "0.2370", "Table III (rig)",
+       "", "cori-si"},
+      {"002", "CORi read in SI, steps, Km +10 %", "quanser_cori_steps_km110.json", "mae_m", "mm", 1e3, "", "", "",
+       "cori-si"},
+      {"002", "CREM read in SI, steps", "quanser_crem_steps.json", "mae_m", "mm", 1e3, "1.1722", "Table III (rig)", "",
+       "crem-si"},
+      {"002", "CREM read in SI, steps, Km +10 %", "quanser_crem_steps_km110.json", "mae_m", "mm", 1e3, "", "", "",
+       "crem-si"},
   };
 
   json out = json::array();
   std::map<std::string, std::unique_ptr<sim::BatchRun>> runs;
   for (const auto& r : rows) {
-    const std::string key = r.example + "@" + r.window_start;
+    const std::string key = r.example + "@" + r.window_start + "@" + r.design;
     if (!runs.count(key)) {
       std::ifstream f(dir + "/" + r.example);
       if (!f) {
@@ -95,6 +105,7 @@ int replicate(int argc, char** argv) {
       }
       json doc = json::parse(f);
       if (!r.window_start.empty()) doc["metrics_window"] = {{"start_s", std::stod(r.window_start)}};
+      if (!r.design.empty()) doc["controller"]["from_paper"] = r.design;
       try {
         runs[key] = std::make_unique<sim::BatchRun>(sim::run_batch(doc));
       } catch (const config::ConfigError& e) {
@@ -103,7 +114,8 @@ int replicate(int argc, char** argv) {
       }
     }
     const double v = metric_value(*runs[key], r.metric) * r.scale;
-    out.push_back({{"paper", r.paper}, {"experiment", r.experiment}, {"example", r.example}, {"metric", r.metric},
+    out.push_back({{"paper", r.paper}, {"experiment", r.experiment}, {"example", r.example},
+                   {"design", r.design.empty() ? json(nullptr) : json(r.design)}, {"metric", r.metric},
                    {"unit", r.unit}, {"simulation", std::isfinite(v) ? json(v) : json(nullptr)},
                    {"paper_value", r.paper_value}, {"note", r.note},
                    {"metrics_window_start_s", r.window_start.empty() ? json(nullptr) : json(std::stod(r.window_start))}});
@@ -121,7 +133,8 @@ int replicate(int argc, char** argv) {
     if (!r["unit"].get<std::string>().empty() && r["unit"] != "m") metric += " (" + r["unit"].get<std::string>() + ")";
     if (!r["metrics_window_start_s"].is_null()) metric += ", t ≥ " + r["metrics_window_start_s"].dump() + " s";
     std::cout << "| " << r["paper"].get<std::string>() << " | " << r["experiment"].get<std::string>() << " (`"
-              << r["example"].get<std::string>() << "`) | " << metric << " | " << buf << " | "
+              << r["example"].get<std::string>() << "`" << (r["design"].is_null() ? "" : " with `" + r["design"].get<std::string>() + "`")
+              << ") | " << metric << " | " << buf << " | "
               << (r["paper_value"].get<std::string>().empty() ? "–" : r["paper_value"].get<std::string>()) << " | "
               << r["note"].get<std::string>() << " |\n";
   }

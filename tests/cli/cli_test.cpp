@@ -66,11 +66,19 @@ TEST(CliDesign, QuanserCoriAndCrem) {
   EXPECT_NEAR(p[1][0].get<double>(), -23.707, 0.001);
   EXPECT_NEAR(p[2][0].get<double>(), 46.64, 0.01);
   const auto& d = j["designs"];
-  ASSERT_EQ(d.size(), 3u);
-  EXPECT_EQ(d[0]["K"][0].size(), 4u);   // CORi: augmented with the integral
-  for (const auto& pole : d[0]["closed_loop_poles"]) EXPECT_LT(pole[0].get<double>(), 0.0);
-  EXPECT_EQ(d[1]["K"][0].size(), 3u);   // CREM
+  ASSERT_EQ(d.size(), 5u);
+  // The paper's weights read in mm (PLANTS.md's numpy gains), then read in SI.
+  const std::vector<double> cori = {-29094.8, 118.377, -1144.49, 31622.8}, crem = {-48559.3, 125.414, -1274.44};
+  ASSERT_EQ(d[0]["K"][0].size(), 4u);   // CORi: augmented with the integral
+  for (std::size_t k = 0; k < 4; ++k) EXPECT_NEAR(d[0]["K"][0][k].get<double>(), cori[k], 1e-5 * std::abs(cori[k]));
+  for (const auto& pole : d[0]["closed_loop_poles"]) EXPECT_LT(pole[0].get<double>(), -3.3);
+  ASSERT_EQ(d[1]["K"][0].size(), 3u);   // CREM
+  for (std::size_t k = 0; k < 3; ++k) EXPECT_NEAR(d[1]["K"][0][k].get<double>(), crem[k], 1e-5 * std::abs(crem[k]));
   for (const auto& pole : d[2]["observer_poles"]) EXPECT_NEAR(pole[0].get<double>(), -160.0, 1e-6);
+  double slowest = -1e9;
+  for (const auto& pole : d[3]["closed_loop_poles"]) slowest = std::max(slowest, pole[0].get<double>());
+  EXPECT_NEAR(slowest, -0.0259, 0.0005) << "the SI reading's integral pole";
+  EXPECT_EQ(d[4]["K"][0].size(), 3u);
 }
 
 TEST(CliDesign, EcpFeedbackLinearizedDoubleIntegratorGivesThePaperGains) {

@@ -6,6 +6,7 @@
 
 using maglev::test::example;
 using maglev::test::run;
+using json = maglev::config::json;
 
 // cauca-lowcost: Table 4, Ts = 1 ms, no noise, from rest on the 8 mm floor, r = 5 mm: rises and
 // settles within about 1 s at 5.0 ± 0.1 mm.
@@ -80,21 +81,60 @@ TEST(PaperEcp, SwitchedControllerEndsStillWithin120um) {
   }
 }
 
-// quanser-maglev (no noise; steps +1 mm at 5 s, −1 mm at 15 s, 0 at 25 s; the sine for 80 s):
-// CORi's SI design tracks with a position MAE of roughly 0.6–0.7 mm; CREM (form b) is almost
-// exact, MAE near 0.01 mm; with the true Km 10 % above the model the order flips: CREM's MAE
-// grows to about 1.7 mm while CORi stays below 1 mm.
-TEST(PaperQuanser, CoriAndCremOnTheNominalPlant) {
-  EXPECT_NEAR(run(example("quanser_cori_steps.json"))->metrics.mae_m, 0.65e-3, 0.1e-3);
-  EXPECT_NEAR(run(example("quanser_cori_sine.json"))->metrics.mae_m, 0.65e-3, 0.1e-3);
-  EXPECT_LT(run(example("quanser_crem_steps.json"))->metrics.mae_m, 0.03e-3);
-  EXPECT_LT(run(example("quanser_crem_sine.json"))->metrics.mae_m, 0.03e-3);
-}
-
-TEST(PaperQuanser, ModelErrorFlipsTheOrder) {
+// quanser-maglev (no noise; steps +1 mm at 5 s, -1 mm at 15 s, 0 at 25 s; the sine for 80 s).
+// The paper's designs read with the position in mm (`cori`, `crem`; PLANTS.md, "Which units the
+// paper's weights are in"): CORi tracks, steps MAE 0.055 mm and sine 0.041 mm; with the true Km
+// 10 % above the model CORi keeps about 0.06 mm while CREM grows to 0.22 mm (Table III's order).
+TEST(PaperQuanser, TheMmDesignsTrackAndModelErrorPutsCoriAhead) {
+  EXPECT_NEAR(run(example("quanser_cori_steps.json"))->metrics.mae_m, 0.055e-3, 0.01e-3);
+  EXPECT_NEAR(run(example("quanser_cori_sine.json"))->metrics.mae_m, 0.041e-3, 0.01e-3);
+  EXPECT_LT(run(example("quanser_crem_steps.json"))->metrics.mae_m, 0.02e-3);   // exact feed-forward
+  EXPECT_LT(run(example("quanser_crem_sine.json"))->metrics.mae_m, 0.02e-3);
   for (const char* ref : {"steps", "sine"}) {
     const auto crem = run(example(std::string("quanser_crem_") + ref + "_km110.json"));
     const auto cori = run(example(std::string("quanser_cori_") + ref + "_km110.json"));
+    EXPECT_NEAR(cori->metrics.mae_m, 0.06e-3, 0.02e-3) << ref;
+    EXPECT_NEAR(crem->metrics.mae_m, 0.22e-3, 0.03e-3) << ref;
+    EXPECT_GT(crem->metrics.mae_m, 3 * cori->metrics.mae_m) << ref << ": CORi ahead by about 4x";
+    EXPECT_EQ(cori->metrics.contact_events + crem->metrics.contact_events, 0) << ref;
+  }
+}
+
+// CORi (mm) follows the +1 mm step at 5 s within its settling time: its slowest closed-loop
+// pole is -3.33 rad/s, so 2 % settling is 4 / 3.33 = 1.2 s; from 6.5 s on the gap stays within
+// 0.02 mm of the new setpoint until the next step at 15 s.
+TEST(PaperQuanser, CoriFollowsAOneMillimetreStepWithinItsSettlingTime) {
+  const auto r = run(example("quanser_cori_steps.json"));
+  const auto t = r->col("t_s");
+  const auto y = r->col("gap_m");
+  const auto ref = r->col("reference_m");
+  double worst = 0, before = 0;
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    if (t[k] >= 6.5 && t[k] < 15.0) worst = std::max(worst, std::abs(y[k] - ref[k]));
+    if (t[k] >= 4.0 && t[k] < 5.0) before = ref[k];
+  }
+  ASSERT_GT(t.size(), 15000u);
+  EXPECT_NEAR(ref[static_cast<std::size_t>(10.0 / 0.001)] - before, 0.001, 1e-9) << "the step is +1 mm";
+  EXPECT_LT(worst, 0.02e-3);
+}
+
+// The literal SI reading (`cori-si`, `crem-si`; PLANTS.md): CORi's integral pole is about
+// -0.03 rad/s, so it tracks with a position MAE of roughly 0.6-0.7 mm; CREM (form b) is almost
+// exact, MAE near 0.01 mm; with the true Km 10 % above the model the order flips: CREM's MAE
+// grows to about 1.7 mm while CORi stays below 1 mm.
+json si(json doc) {
+  doc["controller"]["from_paper"] = doc["controller"]["from_paper"].get<std::string>() + "-si";
+  return doc;
+}
+
+TEST(PaperQuanser, TheSiReadingBarelyTracksAndFlipsUnderModelError) {
+  EXPECT_NEAR(run(si(example("quanser_cori_steps.json")))->metrics.mae_m, 0.65e-3, 0.1e-3);
+  EXPECT_NEAR(run(si(example("quanser_cori_sine.json")))->metrics.mae_m, 0.65e-3, 0.1e-3);
+  EXPECT_LT(run(si(example("quanser_crem_steps.json")))->metrics.mae_m, 0.03e-3);
+  EXPECT_LT(run(si(example("quanser_crem_sine.json")))->metrics.mae_m, 0.03e-3);
+  for (const char* ref : {"steps", "sine"}) {
+    const auto crem = run(si(example(std::string("quanser_crem_") + ref + "_km110.json")));
+    const auto cori = run(si(example(std::string("quanser_cori_") + ref + "_km110.json")));
     EXPECT_NEAR(crem->metrics.mae_m, 1.7e-3, 0.2e-3) << ref;
     EXPECT_LT(cori->metrics.mae_m, 1e-3) << ref;
     EXPECT_LT(cori->metrics.mae_m, crem->metrics.mae_m) << ref;
@@ -112,7 +152,7 @@ TEST(PaperQuanser, CoriReportsItsCurrentEstimateError) {
 // PLANTS.md, quanser-maglev: the paper's design loses the ball in simulation once white sensor
 // noise passes roughly 0.1 mm standard deviation at 1 kHz. Checked on either side of it.
 TEST(PaperQuanser, CoriToleratesSmallNoiseAndLosesTheBallWithLarge) {
-  auto doc = example("quanser_cori_steps.json");
+  auto doc = si(example("quanser_cori_steps.json"));   // the reading PLANTS.md measured it with
   doc["duration_s"] = 10;
   doc["plant"]["seed"] = 5;
   doc["plant"]["parameters"] = {{"noise_std_m", 0.03e-3}};

@@ -45,13 +45,28 @@ json paper_designs(const std::string& preset) {
         {{"type", "fl-switched"}, {"name", "paper"}, {"source", "seed 001, eq. 18-19"}, {"parameters", sw}}});
   }
   if (preset == "quanser-maglev") {
+    // Seed 002 gives its weights without units. Read in SI they put CORi's integral pole at
+    // -0.026 rad/s and the ball barely follows the paper's own steps; read with the position in
+    // mm (z and x_i in mm, v in mm/s, the current in A) they give the paper's figures and Table
+    // III's ranking under model error (PLANTS.md, "Which units the paper's weights are in").
+    // `cori` and `crem` are that reading written as SI weights (a weight on mm is 1e6 times the
+    // weight on m); `cori-si` and `crem-si` the literal SI reading.
+    const json observer = {{-160.0, 100.0}, {-160.0, -100.0}};
+    auto cori = [&](const char* name, json Q, const std::string& src) {
+      return json{{"type", "lqr-integral-observer"}, {"name", name}, {"source", src},
+                  {"parameters", {{"Q", std::move(Q)}, {"R", 1.0}, {"observer_poles", observer}}}};
+    };
+    auto crem = [](const char* name, json Q, const std::string& src) {
+      return json{{"type", "state-feedback"}, {"name", name}, {"source", src},
+                  {"parameters", {{"Q", std::move(Q)}, {"R", 1.0}, {"velocity_filter_tau_s", 0.004},
+                                  {"reference_form", "equilibrium"}}}};
+    };
     return json::array({
-        {{"type", "lqr-integral-observer"}, {"name", "cori"}, {"source", "seed 002, CORi (Table II)"},
-         {"parameters", {{"Q", {100.0, 1.0, 1.0, 1000.0}}, {"R", 1.0},
-                         {"observer_poles", {{-160.0, 100.0}, {-160.0, -100.0}}}}}},
-        {{"type", "state-feedback"}, {"name", "crem"}, {"source", "seed 002, CREM baseline"},
-         {"parameters", {{"Q", {1000.0, 1.0, 1.0}}, {"R", 1.0}, {"velocity_filter_tau_s", 0.004},
-                         {"reference_form", "equilibrium"}}}}});
+        cori("cori", {1e8, 1.0, 1e6, 1e9}, "seed 002, CORi (Table II), Q = diag(100, 1, 1, 1000) with the position in mm"),
+        cori("cori-si", {100.0, 1.0, 1.0, 1000.0},
+             "seed 002, CORi (Table II), Q = diag(100, 1, 1, 1000) read in SI (integral pole -0.026 rad/s: the ball barely moves)"),
+        crem("crem", {1e9, 1.0, 1e6}, "seed 002, CREM baseline, Q = diag(1000, 1, 1) with the position in mm"),
+        crem("crem-si", {1000.0, 1.0, 1.0}, "seed 002, CREM baseline, Q = diag(1000, 1, 1) read in SI")});
   }
   return json::array();
 }
@@ -494,8 +509,29 @@ json law_parameters(ObjectReader& top, const std::string& type, const ctl::Nomin
                                : "must be one of " + join(names) + " for a " + type + " on " + model.preset());
   }
   if (const json* given = top.get("parameters")) {
-    if (!given->is_object()) issues.add(top.child("parameters"), given, "must be a JSON object");
-    else for (auto it = given->begin(); it != given->end(); ++it) params[it.key()] = it.value();
+    if (!given->is_object()) {
+      issues.add(top.child("parameters"), given, "must be a JSON object");
+    } else {
+      // A designed law's gain comes one way (controller_schema.cpp, add_gain_designs): K, poles,
+      // or the weights Q and R. The way the document's parameters choose replaces the paper
+      // design's; two ways in the same parameters are refused.
+      static const std::vector<std::vector<std::string>> kinds = {{"K"}, {"poles"}, {"Q", "R"}};
+      std::vector<std::size_t> chosen;
+      for (std::size_t k = 0; k < kinds.size(); ++k)
+        for (const auto& key : kinds[k])
+          if (given->contains(key) && (chosen.empty() || chosen.back() != k)) chosen.push_back(k);
+      if (chosen.size() > 1) {
+        std::vector<std::string> named;
+        for (auto k : chosen) named.push_back(k == 2 ? "Q/R" : kinds[k][0]);
+        issues.add(top.child("parameters"), given,
+                   "gives " + join(named) + ": the gain is designed one way, give K, poles, or Q and R");
+      } else if (chosen.size() == 1) {
+        for (std::size_t k = 0; k < kinds.size(); ++k)
+          if (k != chosen[0])
+            for (const auto& key : kinds[k]) params.erase(key);
+      }
+      for (auto it = given->begin(); it != given->end(); ++it) params[it.key()] = it.value();
+    }
   }
   return params;
 }
