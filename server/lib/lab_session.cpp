@@ -521,13 +521,25 @@ void LabSession::finish(SessionState state, const std::string& reason) {
   // A run whose trace lost a chunk says how much of it is stored: the samples before that chunk.
   const long stored = storage_fault_.empty() ? published_ : std::min(published_, storage_fault_sample_);
   RunFinish f{to_string(state), reason, metrics, stored, late_ticks_, unix_ms()};
+  json stopped = {{"event", "stopped"}, {"sample", published_}, {"outcome", to_string(state)}, {"reason", reason}, {"metrics", metrics}};
+  send_frame(now);   // the last samples go out now; the stopped event once the end is stored
   if (!remote_ || !remote_started_) {   // else the station's upload stores its end
+    // The viewers learn of the end only once it is stored: a page that fetches the run on
+    // `stopped` finds its outcome and metrics, never "running". Stored or given up, the event
+    // goes out (the writer calls one of the two, once).
+    auto publish = [session = weak_from_this(), stopped] {
+      if (auto live = session.lock()) live->publish_end(stopped);
+    };
     StoreWriter::Job job;
     job.kind = StoreWriter::Job::Kind::finish;
     job.run_id = run_id_;
     job.bytes = 1024;
     job.run = [run_id = run_id_, f](Store& st) { st.finish_run(run_id, f); };
+    job.on_stored = publish;
+    job.on_failed = publish;
     ctx_.writer.enqueue(std::move(job));
+  } else {
+    publish_end_locked(stopped);
   }
   {
     // It no longer counts against its owner's live sessions on the lab's servers.
@@ -536,18 +548,28 @@ void LabSession::finish(SessionState state, const std::string& reason) {
     job.run = [id = id_, at = unix_ms()](Store& st) { st.cluster().end_live_session(id, at); };
     ctx_.writer.enqueue(std::move(job));
   }
-  add_event({{"event", "stopped"},
-             {"sample", published_},
-             {"outcome", to_string(state)},
-             {"reason", reason},
-             {"metrics", metrics}});
-  send_frame(now);
-  for (auto& w : viewers_)
-    if (auto v = w.lock()) v->finish();
   // Its rows are stored (or queued for the writer) and sent: the memory goes back at once, not
   // when the session is forgotten a minute later.
   run_->loop().release_trace();
   trace_lease_.release();
+}
+
+void LabSession::publish_end(const json& stopped) {
+  std::lock_guard lock(mutex_);
+  publish_end_locked(stopped);
+}
+
+void LabSession::publish_end_locked(const json& stopped) {
+  if (end_published_) return;
+  end_published_ = true;
+  add_event(stopped);
+  if (!pending_events_.empty()) {
+    json msg = {{"type", "events"}, {"events", pending_events_}};
+    pending_events_ = json::array();
+    broadcast(std::make_shared<const std::string>(config::safe_dump(msg)), false);
+  }
+  for (auto& w : viewers_)
+    if (auto v = w.lock()) v->finish();
 }
 
 // The writer gave up a chunk of the trace: the session ends as a fault at its next step, and the

@@ -190,6 +190,36 @@ TEST_F(ServerTest, EachPresetRunsLiveStreamsEverySampleAndIsStored) {
   EXPECT_EQ(list.js()["total"], 3);
 }
 
+// The stopped event is sent once the run's end is stored: a page that fetches the run as soon as
+// its stream says `stopped` finds the outcome and the metrics (before, 3 of 8 such fetches still
+// said "running", without metrics). Completed and stopped runs, eight of them.
+TEST_F(ServerTest, TheStoppedEventComesAfterTheRunsEndIsStored) {
+  HttpClient c = client("ana", "ana-password");
+  for (int i = 0; i < 8; ++i) {
+    json doc = three_seconds("cauca_pd_table4.json");
+    doc["duration_s"] = i % 2 == 0 ? 0.3 : 30.0;
+    const auto created = c.post("/api/sessions", json{{"experiment", doc}});
+    ASSERT_EQ(created.status, 201) << created.body;
+    const std::string id = created.js()["id"];
+    Viewer v(server->port(), id, c.cookie);
+    ASSERT_FALSE(v.handshake_error());
+    ASSERT_EQ(c.post("/api/sessions/" + id + "/start").status, 200);
+    std::thread reader([&] { v.read_all(30.0); });
+    if (i % 2 == 1) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      ASSERT_EQ(c.post("/api/sessions/" + id + "/stop").status, 200);
+    }
+    reader.join();
+    ASSERT_FALSE(v.events.empty());
+    const json last = v.events.back();
+    ASSERT_EQ(last["event"], "stopped") << last;
+    const auto run = c.get("/api/runs/" + std::to_string(created.js()["run_id"].get<std::int64_t>()));
+    ASSERT_EQ(run.status, 200);
+    EXPECT_EQ(run.js()["outcome"], last["outcome"]) << i << ": " << run.body.substr(0, 300);
+    EXPECT_TRUE(run.js()["metrics"].is_object()) << i;
+  }
+}
+
 TEST_F(ServerTest, PauseResumeStopAndControllerChange) {
   HttpClient c = client("ana", "ana-password");
   json doc = three_seconds("cauca_pd_table4.json");
@@ -564,12 +594,20 @@ TEST_F(ServerTest, PresetsListParametersSimulationParametersAndPaperDesigns) {
 }
 
 // The page shows a design's gains and closed-loop poles before running: CORi's LQR with
-// integral action gives the gains of the Foundation's known answer and its slow integral pole.
+// integral action read in SI gives the gains of the Foundation's known answer and its slow
+// integral pole; read in mm (the paper design `cori`), PLANTS.md's gains.
 TEST_F(ServerTest, ControllerPreviewGivesGainsAndPolesBeforeRunning) {
   HttpClient c = client("ana", "ana-password");
+  auto mm = c.post("/api/controllers/preview",
+                   json{{"plant", {{"preset", "quanser-maglev"}}},
+                        {"controller", {{"type", "lqr-integral-observer"}, {"from_paper", "cori"}}},
+                        {"sample_time_s", 0.001}});
+  ASSERT_EQ(mm.status, 200) << mm.body;
+  EXPECT_NEAR(mm.js()["design"]["K"][0].get<double>(), -29094.8, 0.5);
+  EXPECT_NEAR(mm.js()["design"]["K"][3].get<double>(), 31622.8, 0.5);
   auto r = c.post("/api/controllers/preview",
                   json{{"plant", {{"preset", "quanser-maglev"}}},
-                       {"controller", {{"type", "lqr-integral-observer"}, {"from_paper", "cori"}}},
+                       {"controller", {{"type", "lqr-integral-observer"}, {"from_paper", "cori-si"}}},
                        {"sample_time_s", 0.001}});
   ASSERT_EQ(r.status, 200) << r.body;
   const json body = r.js();

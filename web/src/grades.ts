@@ -81,6 +81,19 @@ export function pointsText(p: number | null | undefined, max: number | null | un
   return p === null || p === undefined ? '—' : `${fmt(p, 4)} / ${fmt(max ?? NaN, 4)}`;
 }
 
+/** Why a criterion failed, in the units of the measured column (the stored reason is in SI, for
+ * scripts: "0.0012 > 0.001: must be at most 0.001"); a criterion not measured keeps the stored
+ * reason (the run failed, the ball was lost, the metric is undefined). */
+export function whyText(c: CriterionResult): string {
+  if (c.passed) return '';
+  if (typeof c.value !== 'number' || !Number.isFinite(c.value) || !(c.comparison in SYMBOL)) return c.reason ?? '';
+  const unit = metricInfo(c.metric).unit;
+  const v = (x: number) => `${metricText(c.metric, x)}${unit ? ` ${unit}` : ''}`;
+  if (c.comparison === 'at_most') return `${v(c.value)} > ${v(c.bound)}: must be at most ${v(c.bound)}`;
+  if (c.comparison === 'at_least') return `${v(c.value)} < ${v(c.bound)}: must be at least ${v(c.bound)}`;
+  return `|${v(c.value)}| > ${v(c.bound)}: |value| must be at most ${v(c.bound)}`;
+}
+
 /** The criteria of one plant: bound, measured value, passed, points, why. */
 export function criteriaTable(criteria: CriterionResult[], caption: string): HTMLTableElement {
   const t = el('table', { class: 'metrics-table breakdown' });
@@ -94,7 +107,7 @@ export function criteriaTable(criteria: CriterionResult[], caption: string): HTM
       el('td', { class: 'num' }, c.value === null || c.value === undefined ? '—' : `${metricText(c.metric, c.value)} ${info.unit}`.trim()),
       el('td', { class: c.passed ? 'ok' : 'bad' }, c.passed ? '✓ passed' : '✗ failed'),
       el('td', { class: 'num' }, `${fmt(c.points_earned)} / ${fmt(c.points)}`),
-      el('td', { class: 'why' }, c.passed ? '' : c.reason ?? ''));   // a pass needs no explanation beyond the value
+      el('td', { class: 'why' }, whyText(c)));   // a pass needs no explanation beyond the value
     tb.append(tr);
   }
   t.append(tb);

@@ -23,8 +23,9 @@ export interface BenchElements {
   reftype: HTMLSelectElement;
   ref: HTMLElement;
   time: HTMLElement;
-  /** The form's message box: the first .form-error of the form, which is the Rig section's
-   * (data-path-group="plant"), as the page has always had it. */
+  /** The form's message box, just above the Run button (where the student looks after
+   * pressing it): the summary of the fields that need a fix, the server's refusal. The sections'
+   * own boxes (.group-err) take the issues that name them. */
   formError: HTMLElement;
   run: HTMLButtonElement;
   doc: HTMLPreElement;               // the experiment document preview
@@ -74,7 +75,7 @@ export function renderBench(root: HTMLElement): BenchElements {
           <div class="form-error group-err" data-path-group="reference" role="alert"></div>
         </fieldset>
         <fieldset class="timing"><legend>4 · Timing and start</legend><div class="time-fields grid2"></div></fieldset>
-        <div class="form-error" role="alert"></div>
+        <div class="form-error run-error" role="alert"></div>
         <div class="actions"><button type="submit" class="primary" id="run-btn">Run experiment</button>
           <details class="doc-preview"><summary>Experiment document</summary><pre></pre></details></div>
       </form>
@@ -121,7 +122,7 @@ export function renderBench(root: HTMLElement): BenchElements {
     reftype: byId('reftype', HTMLSelectElement, root),
     ref: find(root, '.ref-fields', HTMLElement),
     time: find(root, '.time-fields', HTMLElement),
-    formError: find(form, '.form-error', HTMLElement),
+    formError: find(form, '.run-error', HTMLElement),
     run: byId('run-btn', HTMLButtonElement, root),
     doc: find(root, '.doc-preview pre', HTMLPreElement),
     status: byId('run-status', HTMLElement, root),

@@ -150,11 +150,15 @@ export class RunControl {
     const id = this.session?.run_id;
     let metrics = ev?.metrics;
     let outcome = ev?.outcome;
-    try {
-      const run = await api<RunDetail>('GET', `/api/runs/${id}`);
-      metrics = run.metrics ?? metrics;
-      outcome = run.outcome ?? outcome;
-    } catch { /* the stopped event's metrics stand */ }
+    // The stopped event is sent once the run's end is stored: it is the answer. Only a stream
+    // that closed without one (the server gone) asks for the stored run.
+    if (!ev) {
+      try {
+        const run = await api<RunDetail>('GET', `/api/runs/${id}`);
+        metrics = run.metrics ?? metrics;
+        if (run.outcome !== 'running') outcome = run.outcome ?? outcome;
+      } catch { /* nothing stored to say: "ended" */ }
+    }
     this.setState(outcome ?? 'stopped');
     this.plots.setState('ended');
     this.setStatus(`Run #${id} ${outcome ?? 'ended'}${ev?.reason ? ` (${ev.reason})` : ''}: ${this.plots.stats.samplesReceived} samples received.`);

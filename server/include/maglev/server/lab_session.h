@@ -140,6 +140,10 @@ class LabSession final : public Scheduled, public std::enable_shared_from_this<L
   void send_frame(time_point now);
   void flush();
   void finish(SessionState state, const std::string& reason);
+  // The `stopped` event to the viewers, then their close: once (the writer calls it when the
+  // run's end is stored; a station's run at once). publish_end takes the mutex.
+  void publish_end(const nlohmann::json& stopped);
+  void publish_end_locked(const nlohmann::json& stopped);
   void broadcast(std::shared_ptr<const std::string> message, bool binary);
   void add_event(nlohmann::json event);
   void note_events(long sample);
@@ -189,6 +193,7 @@ class LabSession final : public Scheduled, public std::enable_shared_from_this<L
   // A remote session: started on its station (from then on the station's upload stores the
   // run), the changes sent and not answered yet, the station's metrics of the run's end.
   bool remote_started_ = false;
+  bool end_published_ = false;      // the stopped event went to the viewers (publish_end)
   std::int64_t change_seq_ = 0;
   std::size_t remote_changes_waiting_ = 0;
   nlohmann::json remote_metrics_;
