@@ -507,29 +507,23 @@ std::int64_t App::authorize_station(const Request& req, Response* refusal) {
 
 StationRegistry& App::station_links() { return lab_->station_links; }
 
+// The claims' map and their rows change together under station_claims_mutex_ (held across the
+// SQL: links come and go rarely): an old link's release, run late on a handler thread, can
+// then never delete the row of the newer link that claimed the station meanwhile.
 std::optional<std::string> App::claim_station_link(std::int64_t station_id, std::uint64_t* claim) {
-  {
-    std::lock_guard lock(station_claims_mutex_);
-    *claim = ++next_station_claim_;
-    station_claims_[station_id] = *claim;
-  }
+  std::lock_guard lock(station_claims_mutex_);
+  *claim = ++next_station_claim_;
+  station_claims_[station_id] = *claim;
   if (!lab_->cluster) return std::nullopt;
-  try {
-    return lab_->store.cluster().claim_station_link(station_id, lab_->cluster->id(), unix_ms());
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "maglev-lab: cannot record station %lld's link: %s\n", static_cast<long long>(station_id),
-                 config::excerpt(e.what(), 400).c_str());
-    return std::nullopt;
-  }
+  // A store error comes through: the link is refused for now and the station tries again.
+  return lab_->store.cluster().claim_station_link(station_id, lab_->cluster->id(), unix_ms());
 }
 
 void App::release_station_link(std::int64_t station_id, std::uint64_t claim) {
-  {
-    std::lock_guard lock(station_claims_mutex_);
-    const auto it = station_claims_.find(station_id);
-    if (it == station_claims_.end() || it->second != claim) return;   // a newer link holds it
-    station_claims_.erase(it);
-  }
+  std::lock_guard lock(station_claims_mutex_);
+  const auto it = station_claims_.find(station_id);
+  if (it == station_claims_.end() || it->second != claim) return;   // a newer link holds it
+  station_claims_.erase(it);
   if (!lab_->cluster) return;
   try {
     lab_->store.cluster().release_station_link(station_id, lab_->cluster->id());

@@ -261,7 +261,7 @@ void RigManager::refresh(Rig& r, bool fresh) {
   try {
     const json j = json::parse(stored);
     RigQueue q = r.queue;
-    q.restore(j.at("queue"), now, unix_ms());
+    q.restore(j.at("queue"), clock_type::now(), unix_ms());   // the two clocks read together, after the read
     const bool in_service = j.at("in_service").get<bool>();
     r.queue = std::move(q);
     r.in_service = in_service;
@@ -312,13 +312,16 @@ void RigManager::settle(Rig& r, bool fresh) {
   const auto now = clock_type::now();
   std::vector<RigQueue::Release> released;
   if (r.session && !r.session->live()) {
-    const auto s = std::move(r.session);
-    r.session.reset();
-    // The browser gone (no viewer for rig_viewer_timeout_s): its holder has left, the slot goes on.
-    if (s->end_reason().rfind("no viewer", 0) == 0)
-      change(r, [&] {
+    // Its holder is idle from now, on whichever server (the station may be gone meanwhile); the
+    // browser gone (no viewer for rig_viewer_timeout_s): its holder has left, the slot goes on.
+    // r.session goes only once that is stored (a store failure tries again at the next round).
+    const auto s = r.session;
+    change(r, [&] {
+      r.queue.set_active(false, now);
+      if (s->end_reason().rfind("no viewer", 0) == 0)
         if (auto rel = r.queue.leave(s->owner_id(), now)) released.push_back(*rel);
-      });
+    });
+    r.session.reset();
   }
   // The rig's sessions run here and none does: its holder is idle from now (the session ended,
   // or ran on a server that has died).
@@ -389,7 +392,7 @@ json RigManager::set_in_service(const User& instructor, const std::string& rig_i
     holder.reset();
     if (!in_service && r.in_service) {
       holder = r.queue.holder();
-      r.queue.clear(clock_type::now());
+      r.queue.clear(clock_type::now(), "rig taken out of service by " + instructor.username);
     }
     r.in_service = in_service;
   });

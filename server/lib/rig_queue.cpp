@@ -55,7 +55,8 @@ void RigQueue::set_active(bool active, clock::time_point now) {
   active_ = active;
 }
 
-void RigQueue::clear(clock::time_point now) {
+void RigQueue::clear(clock::time_point now, const std::string& reason) {
+  if (holder_) last_release_ = Release{holder_->user_id, reason};
   holder_.reset();
   waiting_.clear();
   active_ = false;

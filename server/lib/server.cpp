@@ -89,13 +89,14 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
     if (ec) return;
     timer_.expires_after(kHelloWithin);
     timer_.async_wait([self = shared_from_this()](beast::error_code e) {
-      if (!e && !self->serial_) self->refuse("no hello within 10 s");
+      if (!e && !self->hello_taken_) self->refuse("no hello within 10 s");
     });
     ws_.async_read(buffer_, beast::bind_front_handler(&StationSocket::on_hello, shared_from_this()));
   }
 
   void on_hello(beast::error_code ec, std::size_t) {
     timer_.cancel();
+    hello_taken_ = true;   // the timer's completion may be queued already: it must not refuse now
     if (ec || closed_) return;   // gone, or refused meanwhile (no hello within the time)
     const std::string text = beast::buffers_to_string(buffer_.data());
     buffer_.consume(buffer_.size());
@@ -119,6 +120,8 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
         holder = self->app_.claim_station_link(self->id_, &claim);
         if (!holder) self->app_.station_seen(self->id_, station_hello_text(hello));
         name = self->app_.station_name(self->id_);
+        // Its rigs are addressed rig@name: without the name they would pass for own rigs.
+        if (name.empty()) failed = "the station's name could not be read from the database";
       } catch (const std::exception& e) {
         failed = config::excerpt(e.what(), 300);
       }
@@ -253,6 +256,7 @@ class StationSocket : public std::enable_shared_from_this<StationSocket> {
   std::shared_ptr<void> ticket_;
   beast::flat_buffer buffer_;
   std::uint64_t serial_ = 0;   // its registry link, once the hello was taken
+  bool hello_taken_ = false;   // its hello was read (the hello timer stands down)
   bool claimed_ = false;       // this server holds the station's link in the database
   std::uint64_t claim_ = 0;    // that claim's number (App::claim_station_link)
   bool closed_ = false;

@@ -79,9 +79,13 @@ TEST(RigQueue, InstructorEndsTheSlotOrEmptiesTheQueue) {
   EXPECT_EQ(gone->reason, "left");
   q.join(3, "cai", T0 + 7s);
   q.join(4, "dan", T0 + 7s);
-  q.clear(T0 + 8s);
+  q.clear(T0 + 8s, "rig taken out of service by ida");
   EXPECT_FALSE(q.holder());
   EXPECT_EQ(q.position(4), -1);
+  // the server running cai's session elsewhere learns why it ended, not an older release's why
+  ASSERT_TRUE(q.last_release());
+  EXPECT_EQ(q.last_release()->user_id, 3);
+  EXPECT_EQ(q.last_release()->reason, "rig taken out of service by ida");
 }
 
 // The state every server of a cluster shares (RigQueue::snapshot, rig_manager.h): written on one

@@ -254,11 +254,19 @@ async function main() {
       await setupRun(page, { preset: 'quanser-maglev', design: 0, duration: 3 });
       const box = page.locator('[data-testid=design-preview]');
       await box.filter({ hasText: 'Closed-loop poles' }).waitFor({ timeout: 10000 });
+      // `cori`: the paper's weights read with the position in mm (PLANTS.md's gains)
       const text = await box.innerText();
-      assert.match(text, /Gain K = \[-7236\.9, 38\.310, -155\.14, 31\.623\]/, text);
-      assert.match(text, /-0\.025857/, `the slow integral pole: ${text}`);
+      assert.match(text, /Gain K = \[-2\.909e\+4, 118\.38, -1144\.5, 3\.162e\+4\]/, text);
+      assert.match(text, /-3\.326/, `the slowest pole of the mm reading: ${text}`);
       assert.match(text, /Observer poles/, text);
+      assert.match(await page.locator('.design-src').innerText(), /position in mm/);
       await shot('05a-design-preview');
+      // `cori-si`: read literally in SI, the slow integral pole
+      await setupRun(page, { preset: 'quanser-maglev', design: 1, duration: 3 });
+      await box.filter({ hasText: '-0.025857' }).waitFor({ timeout: 10000 });
+      const si = await box.innerText();
+      assert.match(si, /Gain K = \[-7236\.9, 38\.310, -155\.14, 31\.623\]/, si);
+      assert.match(await page.locator('.design-src').innerText(), /read in SI/);
     });
 
     await step("the server's 400 is shown next to the field it names", async () => {

@@ -49,6 +49,7 @@ export class RigPanel {
   private rigs: Rig[] = [];
   private chosen = '';          // '' = the simulated twin
   private timer: number | undefined;
+  private polling = false;        // a GET /api/rigs is on its way
   private staff: boolean;
   onChange?: () => void;
 
@@ -78,12 +79,18 @@ export class RigPanel {
     return { rig: r.id };
   }
 
-  async refresh() {
+  async refresh(force = false) {
+    // One poll at a time: a slow answer (a lab server of the cluster not answering) is not asked
+    // again every 2 s on top of itself. After an action of the user's it is asked at once.
+    if (this.polling && !force) return;
+    this.polling = true;
     try {
       const res = await api<{ rigs: Rig[] }>('GET', '/api/rigs');
       this.rigs = res.rigs;
     } catch {
       return;   // keep the last state; the next poll tries again
+    } finally {
+      this.polling = false;
     }
     this.render();
   }
@@ -96,7 +103,7 @@ export class RigPanel {
     } catch (e) {
       if (err) err.textContent = e instanceof ApiError ? e.message : String(e);
     }
-    await this.refresh();
+    await this.refresh(true);
   }
 
   private render() {

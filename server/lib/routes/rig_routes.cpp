@@ -9,6 +9,7 @@
 #include "../session_proxy.h"
 
 #include <cstdio>
+#include <future>
 #include <map>
 
 namespace maglev::server {
@@ -35,10 +36,25 @@ void gather_rigs(Lab& lab, const Call& call, json& rigs) {
   }
   std::map<std::string, std::size_t> index;
   for (std::size_t i = 0; i < rigs.size(); ++i) index[rigs[i].value("id", "")] = i;
+  // All asked at once, each for at most 2 s (proxy_request's timeout, plus its second of
+  // slack): a frozen server whose lease still runs holds this handler thread 3 s, however many
+  // servers there are. At most 32 servers are asked.
+  if (others.size() > 32) others.resize(32);
+  std::vector<std::future<Response>> answers;
   for (const auto& server : others) {
     const auto to = parse_internal_url(server.internal_url);
-    if (!to) continue;
-    const Response answer = proxy_request(call.req, *to, call.ctx.peer, std::chrono::seconds(5));
+    answers.push_back(std::async(std::launch::async, [&call, to] {
+      if (!to) return Response(http::status::bad_gateway, 11);
+      try {
+        return proxy_request(call.req, *to, call.ctx.peer, std::chrono::seconds(2));
+      } catch (const std::exception&) {
+        return Response(http::status::bad_gateway, 11);
+      }
+    }));
+  }
+  for (std::size_t k = 0; k < others.size(); ++k) {
+    const auto& server = others[k];
+    const Response answer = answers[k].get();
     json theirs;
     try {
       if (answer.result() == http::status::ok) theirs = json::parse(answer.body()).at("rigs");

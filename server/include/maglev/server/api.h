@@ -115,8 +115,8 @@ class App {
   void station_seen(std::int64_t station_id, const std::string& hello_text);
   bool station_live(std::int64_t station_id);   // registered and not revoked
   // The station's link for this server (cluster_store.h): nullopt when taken, else the server
-  // that holds it. Without a cluster (tests), always taken. A store error takes it (logged):
-  // the link is the station's only way in.
+  // that holds it. Without a cluster (tests), always taken. Throws StoreError when the store
+  // fails: the link is refused for now (retry) and the station tries again.
   // *claim: this claim's number, for its release.
   std::optional<std::string> claim_station_link(std::int64_t station_id, std::uint64_t* claim);
   // Releases the link, unless a newer claim of the station (a reconnection) replaced this one.

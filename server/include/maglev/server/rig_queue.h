@@ -49,7 +49,8 @@ class RigQueue {
   std::optional<Release> expire(clock::time_point now);
   // The holder has a session running on the rig (not idle) or not, from now.
   void set_active(bool active, clock::time_point now);
-  void clear(clock::time_point now);   // everyone out (rig taken out of service)
+  // Everyone out (rig taken out of service); the holder's release says `reason`.
+  void clear(clock::time_point now, const std::string& reason = "the rig was taken out of service");
 
   // The queue as JSON, its times as Unix ms (now_ms is `now` on the wall clock): holder,
   // granted_at_ms, idle_since_ms, active, waiting [{user_id, username, joined_at_ms}], and the
