@@ -637,6 +637,48 @@ TEST_F(ServerTest, ControllerPreviewGivesGainsAndPolesBeforeRunning) {
   EXPECT_EQ(anon.post("/api/controllers/preview", json::object()).status, 401);
 }
 
+// POST /api/design: the design views of a whole experiment, its refusals with their paths.
+// (The numbers are checked in tests/config/design_views_test.cpp; here the route.)
+TEST_F(ServerTest, DesignViewsOfAnExperimentBeforeRunning) {
+  HttpClient c = client("ana", "ana-password");
+  const json fl = {{"plant", {{"preset", "ecp-730"}}},
+                   {"controller", {{"type", "feedback-linearization"}, {"from_paper", "paper"}}},
+                   {"reference", {{"type", "constant"}, {"value_m", 0.02}}},
+                   {"sample_time_s", 0.001},
+                   {"duration_s", 3}};
+  auto r = c.post("/api/design", json{{"experiment", fl}, {"locus", {{"parameter", "k2"}, {"points", 11}}}});
+  ASSERT_EQ(r.status, 200) << r.body;
+  const json v = r.js();
+  EXPECT_EQ(v["loop"]["continuous"]["num"], json({100.0, 1344.0}));
+  EXPECT_TRUE(v["margins"]["continuous"]["gain_margin_dB"].is_null());
+  EXPECT_EQ(v["locus"]["parameter"], "k2");
+  EXPECT_EQ(v["locus"]["values"].size(), 11u);
+  EXPECT_EQ(v["prediction"]["t_s"].size(), 1501u) << "every second sample of 3000, and the last";
+  EXPECT_EQ(v["experiment"]["controller"]["parameters"]["k1"], 1344.0);
+  // refusals: the experiment's paths, the options' paths, the body's own
+  json negative = fl;
+  negative["sample_time_s"] = -1;
+  auto bad = c.post("/api/design", json{{"experiment", negative}});
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_NE(bad.body.find("sample_time_s"), std::string::npos) << bad.body;
+  bad = c.post("/api/design", json{{"experiment", fl}, {"locus", {{"parameter", "Kp"}}}});
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_NE(bad.body.find("locus.parameter"), std::string::npos) << bad.body;
+  bad = c.post("/api/design", json{{"experiment", fl}, {"colour", 1}});
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_NE(bad.body.find("colour"), std::string::npos) << bad.body;
+  bad = c.post("/api/design", json::object());
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_NE(bad.body.find("body.experiment"), std::string::npos) << bad.body;
+  json open = fl;
+  open["controller"] = {{"type", "open-loop"}, {"parameters", {{"profile", {{"type", "constant"}, {"value", 1.0}}}}}};
+  bad = c.post("/api/design", json{{"experiment", open}});
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_NE(bad.body.find("no linear design"), std::string::npos) << bad.body;
+  HttpClient anon(server->port());
+  EXPECT_EQ(anon.post("/api/design", json{{"experiment", fl}}).status, 401);
+}
+
 // The page builds its controller forms and checks from the parser's own table: every type with
 // its parameters' limits (output limits within the actuator range) and the presets it is valid
 // for; pole placement's gain and poles are previewed like LQR's.

@@ -245,6 +245,11 @@ async function main() {
       assert.match(await field(page, 'reference.value_m').locator('.err').innerText(), /≤ 0\.008/);
       const focused = await page.evaluate(() => document.activeElement?.getAttribute('name') ?? `${document.activeElement?.tagName} ${document.activeElement?.id}; invalid: ${[...document.querySelectorAll('.field.invalid')].map((f) => f.dataset.path)}`);
       assert.equal(focused, 'reference.value_m', 'the first invalid field has the focus');
+      // the summary sits just above the Run button, where the student looks after pressing it
+      const summary = page.locator('#bench .run-error');
+      assert.match(await summary.innerText(), /2 fields need a fix before the run/);
+      const sb = await summary.boundingBox(), rb = await page.locator('#run-btn').boundingBox();
+      assert.ok(sb && rb && sb.y + sb.height <= rb.y + 1 && rb.y - (sb.y + sb.height) < 40, `the summary ends ${rb.y - (sb.y + sb.height)} px above the Run button`);
       await shot('04-page-validation');
       await field(page, 'sample_time_s').locator('input').fill('0.001');
       await field(page, 'reference.value_m').locator('input').fill('0.005');
@@ -267,6 +272,49 @@ async function main() {
       const si = await box.innerText();
       assert.match(si, /Gain K = \[-7236\.9, 38\.310, -155\.14, 31\.623\]/, si);
       assert.match(await page.locator('.design-src').innerText(), /read in SI/);
+    });
+
+    await step('design views: Bode with margins, pole-zero maps, predicted run, root locus; the design as JSON; the run overlays the model', async () => {
+      // ecp-730's feedback linearization: its loop is (k2 s + k1)/s², known in closed form
+      await setupRun(page, { preset: 'ecp-730', design: 0, duration: 2, refType: 'steps' });
+      const views = page.locator('details.design-views');
+      await views.locator('summary').click();
+      await page.waitForFunction(() => document.querySelector('details.design-views')?.dataset.state === 'ready', null, { timeout: 10000 });
+      const d = await page.evaluate(() => window.__design);
+      const k1 = 1344, k2 = 100, wc = Math.sqrt((k2 * k2 + Math.sqrt(k2 ** 4 + 4 * k1 * k1)) / 2);
+      assert.deepEqual(d.loop.continuous.num, [k2, k1]);
+      assert.ok(Math.abs(d.margins.continuous.phase_margin_deg - Math.atan(k2 * wc / k1) * 180 / Math.PI) < 1e-6, JSON.stringify(d.margins));
+      assert.equal(d.margins.continuous.gain_margin_dB, null);
+      const summaryText = await views.locator('[data-testid=design-summary]').innerText();
+      assert.match(summaryText, /PM 82\.41° at 100\.9 rad\/s/, summaryText);
+      for (const id of ['bode-magnitude', 'bode-phase', 'pz-continuous', 'pz-discrete', 'predicted', 'root-locus'])
+        assert.equal(await views.locator(`figure[data-plot="${id}"] canvas`).count(), 1, `the ${id} plot is drawn`);
+      assert.equal(d.locus.parameter, 'k1');
+      await shot('05c-design-views');
+      // another gain for the locus: asked again, drawn again
+      await views.locator('select[name="locus-parameter"]').selectOption('k2');
+      await page.waitForFunction(() => window.__design?.locus.parameter === 'k2', null, { timeout: 10000 });
+      assert.match(await views.locator('figure[data-plot="root-locus"] figcaption').innerText(), /Root locus over k2 from 10 to 1000/);
+      // the design as JSON: the same answer, saved as a file
+      const dl = page.waitForEvent('download');
+      await views.getByRole('button', { name: 'Download design (JSON)' }).click();
+      const file = path.join(artifacts, 'design-ecp-730.json');
+      await (await dl).saveAs(file);
+      const saved = JSON.parse(fs.readFileSync(file, 'utf8'));
+      assert.equal((await dl).suggestedFilename(), 'design-ecp-730-feedback-linearization.json');
+      assert.deepEqual(saved.loop, d.loop);
+      assert.equal(saved.locus.parameter, 'k2');
+      assert.equal(saved.prediction.gap_m.length, d.prediction.gap_m.length);
+      // the run: its gap plot carries the linear model's prediction beside the nonlinear plant
+      await runAndWait(page, 20000);
+      await page.waitForFunction(() => document.querySelector('#live-plots')?.dataset.overlay === 'linear model', null, { timeout: 5000 });
+      assert.match(await page.locator('#live-plots figure[data-plot="gap"]').innerText(), /linear model/);
+      await shot('05d-run-with-linear-model');
+      // a law without a linear design: the views say so, with the server's reason
+      await setupRun(page, { preset: 'ecp-730', design: 'type:open-loop', duration: 2 });
+      await page.waitForFunction(() => document.querySelector('details.design-views')?.dataset.state === 'error', null, { timeout: 10000 });
+      assert.match(await views.locator('[data-testid=design-status]').innerText(), /no linear design/);
+      await views.locator('summary').click();   // closed again for the steps after
     });
 
     await step("the server's 400 is shown next to the field it names", async () => {

@@ -38,7 +38,8 @@ export class TraceView {
   readonly columns: string[];
   readonly ts: number;
   private cols: Float64Array[];
-  private colIndex: number[][] = []; // per plot: column indices [t, series...]
+  private colIndex: number[][] = []; // per plot: column indices [t, series...]; -2 an overlay
+  private overlays = new Map<number, { t: number[]; y: number[] }>();
   base = 0;        // sample index of row 0
   n = 0;           // rows held
   plots: TracePlot[] = [];
@@ -230,7 +231,7 @@ export class TraceView {
     const i1 = Math.max(i0, Math.min(this.n, Math.ceil((xmax - this.firstT()) / this.ts) + 2));
     for (let p = 0; p < this.plots.length; p++) {
       const idx = this.colIndex[p];
-      const data = idx.map((c) => (c < 0 ? new Float64Array(i1 - i0).fill(NaN) : this.cols[c].subarray(i0, i1))) as unknown as uPlot.AlignedData;
+      const data = idx.map((c) => (c === -2 ? this.overlayValues(p, i0, i1) : c < 0 ? new Float64Array(i1 - i0).fill(NaN) : this.cols[c].subarray(i0, i1))) as unknown as uPlot.AlignedData;
       this.plots[p].setData(data, xmin, xmax);
     }
     void t;
@@ -240,6 +241,33 @@ export class TraceView {
       if (this.stats.redrawMs.length > 5000) this.stats.redrawMs.splice(0, 1000);
     }
     this.root.dataset.rowsShown = String(i1 - i0);
+  }
+
+  /** A model's prediction drawn beside plot `plotId`'s series (the design views' linear model on
+   * the gap): values at the times t (evenly spaced), interpolated onto the trace's rows. */
+  setOverlay(plotId: string, label: string, t: number[], y: number[]) {
+    const p = this.defs.findIndex((d) => d.id === plotId);
+    if (p < 0 || t.length < 2 || this.overlays.has(p)) return;
+    this.overlays.set(p, { t, y });
+    const scale = this.defs[p].scale;
+    this.plots[p].u.addSeries({ label, stroke: '#444', dash: [2, 3], width: 1.5, points: { show: false },
+      value: (_u: uPlot, v: number | null) => (v == null ? '—' : String(Number((v * scale).toPrecision(4)))) });
+    this.colIndex[p].push(-2);
+    this.root.dataset.overlay = label;
+    this.scheduleDraw();
+  }
+
+  private overlayValues(p: number, i0: number, i1: number): Float64Array {
+    const o = this.overlays.get(p)!;
+    const out = new Float64Array(i1 - i0).fill(NaN);
+    const t0 = o.t[0], dt = o.t[1] - o.t[0], last = o.t.length - 1;
+    for (let i = i0; i < i1; i++) {
+      const x = (this.cols[0][i] - t0) / dt;
+      if (!(x >= 0) || x > last) continue;
+      const k = Math.min(last - 1, Math.floor(x));
+      out[i - i0] = o.y[k] + (o.y[k + 1] - o.y[k]) * (x - k);
+    }
+    return out;
   }
 
   column(name: string): Float64Array | null {

@@ -4,6 +4,7 @@
 
 #include "maglev/config/controller_schema.h"
 #include "maglev/config/design.h"
+#include "maglev/config/design_views.h"
 #include "maglev/config/experiment.h"
 #include "maglev/sim/simulated_rig.h"
 
@@ -57,6 +58,22 @@ Answer preview(Lab&, Call& call) {
                       {"design", config::design_summary(ex)}});
 }
 
+// The design views of a whole experiment (config::design_views): Bode and margins, pole-zero
+// maps, the predicted run, a root locus. The experiment is read as a run would read it (its
+// errors have the document's paths); the options' errors have theirs (locus.parameter, ...).
+Answer design(Lab&, Call& call) {
+  call.need_user();
+  const json body = object_with(parse_body(call.req), {"experiment", "locus", "bode_points"}, "body");
+  if (!body.contains("experiment")) throw HttpError(http::status::bad_request, "body.experiment: missing: the experiment document to analyse");
+  const auto ex = config::parse_experiment(body["experiment"], sim::parse_options());
+  json options = json::object();
+  for (const char* k : {"locus", "bode_points"})
+    if (body.contains(k)) options[k] = body[k];
+  json out = config::design_views(ex, options);
+  out["experiment"] = ex.document;
+  return reply(call, out);
+}
+
 }  // namespace
 
 std::vector<Route> preset_routes() {
@@ -64,6 +81,7 @@ std::vector<Route> preset_routes() {
   return {
       {v::get, "/api/presets", "presets with their parameters and paper designs", presets},
       {v::post, "/api/controllers/preview", "a controller's resulting gains and closed-loop poles, before running", preview},
+      {v::post, "/api/design", "an experiment's design views: Bode plot and margins, pole-zero maps, predicted run, root locus", design},
   };
 }
 

@@ -5,6 +5,7 @@
 //   form.ts          the setup form's fields and choices
 //   document.ts      the experiment document the fields describe
 //   preview.ts       that document and the designed gains and poles, as they are typed
+//   design-views.ts  Bode and margins, pole–zero maps, predicted run, root locus (POST /api/design)
 //   run.ts           the session and its stream (../stream/), start, pause, stop, the end's metrics
 //   live-plots.ts    the stream's plots, counts and window/follow controls
 //   live-changes.ts  setpoint and gain changes while it runs
@@ -14,12 +15,14 @@ import type { ExperimentDocument } from '../experiment';
 import { RigPanel } from '../rigs';
 import { SetupForm } from './form';
 import { renderBench } from './layout';
+import { DesignViews } from './design-views';
 import { Preview } from './preview';
 import { RunControl } from './run';
 
 export class Bench {
   private readonly form: SetupForm;
   private readonly preview: Preview;
+  private readonly views: DesignViews;
   private readonly rigs: RigPanel;
   private readonly runs: RunControl;
   onRunEnded?: () => void;
@@ -33,6 +36,7 @@ export class Bench {
       lastK: () => this.preview.lastK,
     });
     this.preview = new Preview(els.doc, els.designPreview, this.form);
+    this.views = new DesignViews(els.designViews);
     this.rigs = new RigPanel(els.rigWhere, staff);
     this.runs = new RunControl(els, this.form, this.rigs);
     this.runs.onEnded = () => this.onRunEnded?.();
@@ -47,6 +51,8 @@ export class Bench {
   }
 
   private updatePreview() {
-    this.preview.update(this.form.document(false));
+    const doc = this.form.document(false);
+    this.preview.update(doc);
+    this.views.update(doc);
   }
 }

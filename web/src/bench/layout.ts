@@ -29,6 +29,7 @@ export interface BenchElements {
   formError: HTMLElement;
   run: HTMLButtonElement;
   doc: HTMLPreElement;               // the experiment document preview
+  designViews: HTMLDetailsElement;   // the design views (design-views.ts), below the live run
   // the live run
   status: HTMLElement;
   counts: HTMLElement;
@@ -102,6 +103,7 @@ export function renderBench(root: HTMLElement): BenchElements {
           </section>
           <section class="metrics" aria-label="Metrics" hidden><h3>Metrics</h3><div class="metrics-body"></div></section>
         </div>
+        <details class="design-views" data-testid="design-views"><summary>Design views: Bode and margins, poles and zeros, predicted run, root locus</summary></details>
       </section>`;
 
   const form = find(root, 'form.setup', HTMLFormElement);
@@ -125,6 +127,7 @@ export function renderBench(root: HTMLElement): BenchElements {
     formError: find(form, '.run-error', HTMLElement),
     run: byId('run-btn', HTMLButtonElement, root),
     doc: find(root, '.doc-preview pre', HTMLPreElement),
+    designViews: find(root, 'details.design-views', HTMLDetailsElement),
     status: byId('run-status', HTMLElement, root),
     counts: byId('run-counts', HTMLElement, root),
     win: byId('win', HTMLSelectElement, root),

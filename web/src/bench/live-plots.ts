@@ -29,6 +29,7 @@ export class LivePlots {
   reset(runId: number) {
     this.view?.destroy();
     this.view = null;
+    this.prediction = null;
     this.lab = resetStats();
     this.lab.runId = runId;
   }
@@ -41,6 +42,14 @@ export class LivePlots {
     d.state = 'created';
   }
 
+  private prediction: { t: number[]; gap: number[] } | null = null;
+
+  /** The linear model's predicted gap (POST /api/design), drawn dashed on the gap plot. */
+  overlay(t: number[], gap: number[]) {
+    this.prediction = { t, gap };
+    this.view?.setOverlay('gap', 'linear model', t, gap);
+  }
+
   /** The stream's hello: the plots of its columns, following the last `win` seconds. */
   start(h: Hello, inputUnit: string) {
     const view = new TraceView(this.els.plots, h.columns, h.sample_time_s, h.samples_total, inputUnit, h.output_min, h.output_max, this.lab);
@@ -48,6 +57,7 @@ export class LivePlots {
     view.windowS = Number(this.els.win.value);
     view.onModeChange = () => this.updateFollowBtn();
     this.view = view;
+    if (this.prediction) view.setOverlay('gap', 'linear model', this.prediction.t, this.prediction.gap);
   }
 
   enableFollow() {

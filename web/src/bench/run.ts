@@ -5,10 +5,12 @@ import { api, ApiError, type RunDetail } from '../api';
 import { INPUT_UNIT } from '../format';
 import { metricsTable } from '../metrics';
 import type { RigPanel } from '../rigs';
+import type { ExperimentDocument } from '../experiment';
 import type { Session, SessionState } from '../session';
 import { StreamClient } from '../stream/client';
 import type { Hello, StreamEvent } from '../stream/messages';
 import { logEvent, markerLabel } from './event-log';
+import type { DesignResult } from './design-views';
 import type { SetupForm } from './form';
 import type { BenchElements } from './layout';
 import { LiveChanges } from './live-changes';
@@ -60,6 +62,16 @@ export class RunControl {
     }
     this.session = s;
     this.follow(s);
+    void this.predict(doc, s.run_id);
+  }
+
+  /** The linear model's prediction of this run, overlaid on its gap plot; a law without a
+   * linear design (open loop) has none, and says nothing. */
+  private async predict(doc: ExperimentDocument, runId: number) {
+    try {
+      const r = await api<DesignResult>('POST', '/api/design', { experiment: doc, locus: { points: 3 }, bode_points: 20 });
+      if (this.session?.run_id === runId) this.plots.overlay(r.prediction.t_s, r.prediction.gap_m);
+    } catch { /* no linear model of this law */ }
   }
 
   /** Watches session `s`: its hello starts it, its frames are plotted, its events logged. */
