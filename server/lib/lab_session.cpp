@@ -538,8 +538,10 @@ void LabSession::finish(SessionState state, const std::string& reason) {
     job.on_stored = publish;
     job.on_failed = publish;
     ctx_.writer.enqueue(std::move(job));
+  } else if (remote_end_pending_) {
+    pending_stopped_ = stopped;   // sent once the station's end is stored (remote_end_stored)
   } else {
-    publish_end_locked(stopped);
+    publish_end_locked(stopped);   // a lost link: nothing of the end can be stored until it is back
   }
   {
     // It no longer counts against its owner's live sessions on the lab's servers.
@@ -651,10 +653,16 @@ void LabSession::remote_ended(const std::string& outcome, const std::string& rea
   std::lock_guard lock(mutex_);
   if (ended()) return;
   remote_metrics_ = metrics;
+  remote_end_pending_ = true;
   const SessionState st = outcome == "completed" ? SessionState::completed
                           : outcome == "stopped" ? SessionState::stopped
                                                  : SessionState::fault;
   finish(st, reason);
+}
+
+void LabSession::remote_end_stored() {
+  std::lock_guard lock(mutex_);
+  if (!pending_stopped_.is_null()) publish_end_locked(pending_stopped_);
 }
 
 void LabSession::remote_lost(const std::string& reason) {

@@ -122,20 +122,30 @@ StationHub::Upload* StationHub::upload_of(std::int64_t station_id, std::int64_t 
 }
 
 void StationHub::ack_after(StoreWriter::Job job, std::int64_t station_id, std::int64_t run_id, std::int64_t seq, bool ends) {
-  job.on_stored = [this, station_id, run_id, seq, ends] {
+  // The end of a run: its viewers get the stopped event once it is stored (or given up), so that
+  // a page that fetches the run then finds its outcome and metrics.
+  auto tell_viewers = [this, run_id, ends] {
+    if (!ends) return;
+    if (auto s = live(run_id)) s->remote_end_stored();
+  };
+  job.on_stored = [this, station_id, run_id, seq, ends, tell_viewers] {
     {
       std::lock_guard lock(mutex_);
       --in_flight_[station_id];
       if (ends) uploads_.erase({station_id, run_id});
     }
     send(station_id, station_ack_text(seq));
+    tell_viewers();
   };
   // Nothing of it stored: the station keeps it (no ack) and sends it again after its next
   // reconnect; what was counted of the upload is read again from the store then.
-  job.on_failed = [this, station_id, run_id] {
-    std::lock_guard lock(mutex_);
-    --in_flight_[station_id];
-    uploads_.erase({station_id, run_id});
+  job.on_failed = [this, station_id, run_id, tell_viewers] {
+    {
+      std::lock_guard lock(mutex_);
+      --in_flight_[station_id];
+      uploads_.erase({station_id, run_id});
+    }
+    tell_viewers();
   };
   if (!job.run) job.run = [](Store&) {};
   if (job.run_id == 0) job.run_id = run_id;

@@ -441,6 +441,36 @@ TEST(StationSession, AStationWithASpoolCompletesItsRunAfterTheServerIsKilledAndR
   std::filesystem::remove_all(dir, ec);
 }
 
+// The stopped event of a station's run follows its stored end, as a simulated run's does: with
+// the database held by another writer for a second as the run ends, the viewers' stream stays
+// open until the end is stored, and a page that fetches the run on `stopped` finds it completed
+// with its metrics (before, the event went out as the station reported the end).
+TEST(StationSession, TheStoppedEventFollowsTheStoredEnd) {
+  StationLab lab;
+  maglev::rig::Emulator emu(emulator_options("cauca-1"));
+  emu.start();
+  StationProcess st(lab.dir, "room-1", lab.url(lab.s.port()), lab.add_station("room-1"), "cauca-1", emu.pty_path());
+  ASSERT_FALSE(wait_rig(lab.ana, "cauca-1@room-1", "online").is_null()) << st.log_text();
+  const json s = start_session(lab.ana, "cauca-1@room-1", 2.0);
+  ASSERT_TRUE(s.contains("id")) << s.dump();
+  Viewer v(lab.s.port(), s["id"], lab.ana.cookie);
+  std::thread reader([&] { v.read_all(30); });
+  // from 1.5 s (before the end at 2 s) to 3 s: the lab's store waits for this writer
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(lab.s.options.database.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr);
+  sqlite3_close(db);
+  reader.join();
+  ASSERT_FALSE(v.events.empty());
+  EXPECT_EQ(v.events.back()["event"], "stopped") << v.events.back().dump();
+  const json now = lab.ana.get("/api/runs/" + std::to_string(s["run_id"].get<long>())).js();
+  EXPECT_EQ(now["outcome"], "completed") << now.dump() << st.log_text();
+  EXPECT_TRUE(now["metrics"].is_object()) << now.dump();
+}
+
 // A short cut (shorter than the grace period): the station reconnects while its run still goes,
 // but the server has ended the live session for its viewers, so nobody could watch or stop the
 // run: the server tells the station to stop it, and the stored run says so.

@@ -126,6 +126,9 @@ class LabSession final : public Scheduled, public std::enable_shared_from_this<L
   void remote_change_refused(std::int64_t change_seq, const std::string& error);
   // The station ended the run (outcome completed | stopped | fault), with its metrics.
   void remote_ended(const std::string& outcome, const std::string& reason, const nlohmann::json& metrics);
+  // The station's end of the run is stored (or the store gave it up): the stopped event goes to
+  // the viewers now, as a simulated run's does once its end is stored.
+  void remote_end_stored();
   // The link to its station is gone: the session ends here (fault, with the reason); the run's
   // end is stored when the station uploads it.
   void remote_lost(const std::string& reason);
@@ -194,6 +197,8 @@ class LabSession final : public Scheduled, public std::enable_shared_from_this<L
   // run), the changes sent and not answered yet, the station's metrics of the run's end.
   bool remote_started_ = false;
   bool end_published_ = false;      // the stopped event went to the viewers (publish_end)
+  bool remote_end_pending_ = false; // the station reported its end; its storing is queued
+  nlohmann::json pending_stopped_;  // the stopped event waiting for that (remote_end_stored)
   std::int64_t change_seq_ = 0;
   std::size_t remote_changes_waiting_ = 0;
   nlohmann::json remote_metrics_;
