@@ -4,10 +4,11 @@
 // Properties: bytes that are not JSON within the limits are refused with JsonTextError; a JSON
 // value is either refused with ConfigError (a short, valid message and at most 51 issues whose
 // answer dumps) or accepted, and then its expanded document is accepted again and expands to
-// itself (what a session stores is what a replay reads), and the simulated rig and loop build and
-// step. Planted bug: an accepted document whose name holds "planted-bug".
+// itself (what a session stores is what a replay reads), the simulated rig and loop build and
+// step, and the design views (POST /api/design) answer or refuse with ConfigError. Planted bug: an accepted document whose name holds "planted-bug".
 #include "fuzz_common.h"
 
+#include "maglev/config/design_views.h"
 #include "maglev/config/experiment.h"
 #include "maglev/control/loop.h"
 #include "maglev/sim/simulated_rig.h"
@@ -45,6 +46,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       // An accepted document may still not simulate (a diverging plant): a clear error, which
       // a session turns into a fault (LabSession::advance).
       maglev_fuzz::check_message(e.what(), 1000);
+    }
+    if (ex.duration_s / ex.sample_time_s <= 20000) {   // the prediction's cost grows with the samples
+      try {
+        const auto views = maglev::config::design_views(ex, nlohmann::json::object());
+        check(nlohmann::json::accept(maglev::config::safe_dump(views)), "the design views are not JSON");
+      } catch (const maglev::config::ConfigError& e) {
+        maglev_fuzz::check_message(e.what());
+      }
     }
   } catch (const maglev::config::ConfigError& e) {
     maglev_fuzz::check_message(e.what());

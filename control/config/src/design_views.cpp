@@ -331,6 +331,31 @@ json locus_json(const LocusRequest& q, const LinearLoop& loop, const Experiment&
   return out;
 }
 
+json views_json(const LinearLoop& loop, const LocusRequest& q, const Experiment& ex, const json& controller, int bode_points) {
+  const int unstable_open = outside_count(loop.loop_d.A.eigenvalues());
+  json loop_j = {{"broken_at", "the plant input"}, {"model", loop.model}, {"discrete", tf_json(exact_tf(loop.loop_d))},
+                 {"open_loop_unstable_poles", unstable_open}};
+  json margins = {{"discrete", margins_json(ctl::margin(loop.loop_d))}};
+  if (loop.loop_c) {
+    loop_j["continuous"] = tf_json(*loop.loop_c);
+    margins["continuous"] = margins_json(ctl::margin(*loop.loop_c));
+  } else {
+    loop_j["continuous"] = nullptr;
+    loop_j["no_continuous"] = loop.no_continuous;
+  }
+  return {{"law", loop.law},
+          {"operating_gap_m", loop.operating_gap_m},
+          {"u_eq", loop.input_unit.empty() ? json(nullptr) : json(loop.u_eq)},
+          {"input_offset", loop.bias},
+          {"sample_time_s", ex.sample_time_s},
+          {"loop", loop_j},
+          {"margins", margins},
+          {"bode", bode_json(loop, bode_points, ex.sample_time_s)},
+          {"pole_zero", pole_zero_json(loop)},
+          {"prediction", prediction_json(loop, ex, *ex.controller_model)},
+          {"locus", locus_json(q, loop, ex, controller)}};
+}
+
 }  // namespace
 
 json design_views(const Experiment& ex, const json& options) {
@@ -350,28 +375,13 @@ json design_views(const Experiment& ex, const json& options) {
   }
   const LocusRequest q = parse_locus(locus, loop, controller.at("parameters"), issues);
   issues.throw_if_any();
-  const int unstable_open = outside_count(loop.loop_d.A.eigenvalues());
-  json loop_j = {{"broken_at", "the plant input"}, {"model", loop.model}, {"discrete", tf_json(exact_tf(loop.loop_d))},
-                 {"open_loop_unstable_poles", unstable_open}};
-  json margins = {{"discrete", margins_json(ctl::margin(loop.loop_d))}};
-  if (loop.loop_c) {
-    loop_j["continuous"] = tf_json(*loop.loop_c);
-    margins["continuous"] = margins_json(ctl::margin(*loop.loop_c));
-  } else {
-    loop_j["continuous"] = nullptr;
-    loop_j["no_continuous"] = loop.no_continuous;
+  try {
+    return views_json(loop, q, ex, controller, static_cast<int>(bode_points.value_or(400)));
+  } catch (const std::exception& e) {   // DesignError, ParameterError of a degenerate loop
+    issues.add("controller", nullptr, "the design views cannot be computed for this loop: " + std::string(e.what()).substr(0, 300));
+    issues.throw_if_any();
   }
-  return {{"law", loop.law},
-          {"operating_gap_m", loop.operating_gap_m},
-          {"u_eq", loop.input_unit.empty() ? json(nullptr) : json(loop.u_eq)},
-          {"input_offset", loop.bias},
-          {"sample_time_s", ex.sample_time_s},
-          {"loop", loop_j},
-          {"margins", margins},
-          {"bode", bode_json(loop, static_cast<int>(bode_points.value_or(400)), ex.sample_time_s)},
-          {"pole_zero", pole_zero_json(loop)},
-          {"prediction", prediction_json(loop, ex, *ex.controller_model)},
-          {"locus", locus_json(q, loop, ex, controller)}};
+  return nullptr;
 }
 
 }  // namespace maglev::config
