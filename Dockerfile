@@ -49,6 +49,8 @@ RUN cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF 
 # ---- runtime ----------------------------------------------------------------------------------
 FROM debian:bookworm-slim
 ENV DEBIAN_FRONTEND=noninteractive
+# The shared libraries of install-deps.sh's RUNTIME_PACKAGES (SUNDIALS' ARKODE, SQLite, libpq,
+# libsodium, OpenSSL, libmatio for the runs' .mat files); the build stage got their -dev packages.
 COPY scripts/install-deps.sh /tmp/install-deps.sh
 RUN /tmp/install-deps.sh runtime \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/archives/*.deb /tmp/install-deps.sh

@@ -124,6 +124,7 @@ http = {
     'runs_owner': req("GET", "/api/runs?owner=ana", headers=T),
     'run': req("GET", "/api/runs/1", headers=S), 'run_csv': req("GET", "/api/runs/1/trace.csv", headers=S),
     'run_json': req("GET", "/api/runs/1/trace.json", headers=T),
+    'run_mat': req("GET", "/api/runs/1/trace.mat", headers=S),
     'run_replay': req("POST", "/api/runs/1/replay", "", headers=S),
     'run_delete': req("DELETE", "/api/runs/1", headers=S),
     'rigs': req("GET", "/api/rigs", headers=S), 'rig_queue': req("POST", "/api/rigs/cauca-1/queue", "", headers=S),

@@ -21,6 +21,7 @@ BUILD_PACKAGES=(
   libpq-dev                          # libpq: the same store on PostgreSQL (docs/scale-out.md)
   libsodium-dev                      # argon2id password hashes, random tokens
   libssl-dev                         # OpenSSL: RS256 and RSA keys of LTI 1.3, HTTPS to the LMS
+  libmatio-dev                       # MAT files (MATLAB) of runs: GET /api/runs/{id}/trace.mat
   ccache                             # ./lab: compiled objects shared between trees and clones
   python3                            # scripts/: the function length check, fuzz seeds
 )
@@ -34,6 +35,7 @@ RUNTIME_PACKAGES=(
   libpq5                             # from libpq-dev
   libsodium23                        # from libsodium-dev
   libssl3                            # from libssl-dev
+  libmatio11                         # from libmatio-dev (brings libhdf5-103-1 and zlib1g)
 )
 
 # The front end is built with Node.js and npm (web/). A machine that already has a node (for

@@ -5,6 +5,7 @@ find_package(SQLite3 REQUIRED)
 find_package(PostgreSQL REQUIRED)   # libpq: the PostgreSQL store (postgres.cpp)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET GLOBAL matio)   # MAT files of runs (trace_mat.cpp); GLOBAL: the tests read them
 find_package(Threads REQUIRED)
 find_package(OpenSSL 3 REQUIRED)   # RS256 and RSA keys of LTI 1.3 (jwt.cpp), HTTPS to the platforms
 
@@ -14,7 +15,7 @@ target_include_directories(maglev_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/incl
                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 target_link_libraries(maglev_server PUBLIC maglev_sim maglev_rig maglev_control_config maglev_grading nlohmann_json::nlohmann_json
                       Boost::system Threads::Threads SQLite::SQLite3 PostgreSQL::PostgreSQL PkgConfig::SODIUM OpenSSL::SSL OpenSSL::Crypto
-                      PRIVATE maglev_warnings)
+                      PRIVATE PkgConfig::MATIO maglev_warnings)
 
 file(GLOB MAGLEV_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_executable(maglev-lab ${MAGLEV_CLI_SOURCES})

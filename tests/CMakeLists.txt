@@ -27,12 +27,18 @@ target_include_directories(sim_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/control
 target_link_libraries(sim_tests PRIVATE maglev_sim maglev_test_paths GTest::gtest_main maglev_warnings)
 gtest_discover_tests(sim_tests DISCOVERY_TIMEOUT 60)
 
+# mat_csv_compare FILE.mat FILE.csv (tests/support): a run's MAT file against its CSV export, bit
+# for bit; trace_mat_test.cpp runs it, and so do the browser tests on the files they download.
+add_executable(mat_csv_compare ${CMAKE_CURRENT_SOURCE_DIR}/support/mat_csv_compare.cpp)
+target_link_libraries(mat_csv_compare PRIVATE PkgConfig::MATIO maglev_warnings)
+
 file(GLOB SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*.cpp)
 add_executable(server_tests ${SERVER_TEST_SOURCES})
-target_link_libraries(server_tests PRIVATE maglev_server maglev_test_paths GTest::gtest_main maglev_warnings)
+# libmatio: trace_mat_test.cpp reads the MAT files (tests/support/mat_csv.h).
+target_link_libraries(server_tests PRIVATE maglev_server maglev_test_paths PkgConfig::MATIO GTest::gtest_main maglev_warnings)
 # White-box tests of the store (store_test.cpp, sql_helper_test.cpp) read the server's private headers.
 target_include_directories(server_tests PRIVATE ${PROJECT_SOURCE_DIR}/server/lib)
-add_dependencies(server_tests maglev-lab)
+add_dependencies(server_tests maglev-lab mat_csv_compare)
 # The store's tests run on SQLite and on PostgreSQL: a throwaway PostgreSQL cluster (Debian's
 # postgresql-15 on a loopback port, tests/support/pg-cluster) is the CTest fixture "postgresql",
 # started before the first test that needs it and stopped after the last; each test makes its
@@ -76,6 +82,12 @@ if(NODE_EXECUTABLE AND NOT MAGLEV_SANITIZE)
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(web_course_tests PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE ENVIRONMENT
     "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
+  # a run's downloads (issue 20): the CSV and the MAT file compared bit for bit by
+  # mat_csv_compare, and the "Copy as Python" snippet run against the server with a token
+  add_test(NAME web_download_tests COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/web/downloads.test.mjs
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(web_download_tests PROPERTIES TIMEOUT 300 RUN_SERIAL TRUE ENVIRONMENT
+    "MAGLEV_LAB_BIN=$<TARGET_FILE:maglev-lab>;MAGLEV_MAT_CSV_COMPARE=$<TARGET_FILE:mat_csv_compare>;MAGLEV_MIGRATIONS=${PROJECT_SOURCE_DIR}/migrations;MAGLEV_WEB_ROOT=${PROJECT_SOURCE_DIR}/web/dist;ARTIFACTS_DIR=${CMAKE_BINARY_DIR}/artifacts/web")
   # the page's MLF1 decoder against the encoder's committed frame (no browser, no server)
   add_test(NAME web_frame_decoder COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/web/frames.test.mjs
            WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})

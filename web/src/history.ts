@@ -6,6 +6,7 @@ import { byId, find } from './dom';
 import { el, esc, fmt, INPUT_UNIT, metricText } from './format';
 import { metricsTable } from './metrics';
 import { overlayRuns } from './overlay';
+import { pythonCopy, pythonSnippet } from './python-snippet';
 import { TraceView } from './traceview';
 
 const COLS: { key: string; label: string; sort?: string; metric?: string; unit?: string }[] = [
@@ -178,6 +179,7 @@ export class History {
       <div class="detail-head"><h2 tabindex="-1">Run #${run.id} · ${esc(run.preset)} · ${esc(run.controller_type)} · <span class="outcome ${esc(run.outcome)}">${esc(run.outcome)}</span></h2>
         <div class="downloads">
           <a class="button" href="/api/runs/${run.id}/trace.csv" download="run-${run.id}-trace.csv">Download CSV</a>
+          <a class="button" href="/api/runs/${run.id}/trace.mat" download="run-${run.id}.mat" title="MATLAB: load('run-${run.id}.mat') gives every column, units, document, metrics and run">Download .mat</a>
           <a class="button" href="/api/runs/${run.id}/trace.json" download="run-${run.id}-trace.json">Download trace JSON</a>
           <a class="button" href="/api/runs/${run.id}" download="run-${run.id}.json">Download run JSON</a>
           <button type="button" class="close">Close</button>
@@ -187,6 +189,9 @@ export class History {
       <div class="below"><section class="metrics"><h3>Metrics</h3></section><section class="changes-list"><h3>Live changes</h3><ol></ol>
         <details><summary>Experiment document</summary><pre></pre></details></section></div>`;
     find(d, '.close', HTMLButtonElement).addEventListener('click', () => { this.clearDetail(); d.hidden = true; });
+    const python = pythonCopy(() => pythonSnippet(location.origin, run.id));
+    find(d, '.downloads', HTMLElement).insertBefore(python.control, find(d, '.close', HTMLButtonElement));
+    find(d, '.detail-head', HTMLElement).after(python.fallback);
     const plots = find(d, '.plots', HTMLElement);
     const ctl = run.document?.controller?.parameters ?? {};
     const num = (v: unknown) => (typeof v === 'number' ? v : undefined);   // the expanded document has both limits

@@ -1,5 +1,5 @@
 // Stored runs (docs/storage.md): list with filters, one run with its document and changes,
-// delete, the trace exports (CSV and JSON, streamed), and the bit-for-bit replay.
+// delete, the trace exports (CSV, JSON and MAT, streamed), and the bit-for-bit replay.
 #include "lab.h"
 
 #include "replay_check.h"
@@ -133,6 +133,31 @@ Answer trace_csv(Lab& lab, Call& call) {
   return a;
 }
 
+// The MAT file (trace_export.h): written to a temporary file a group of columns at a time, then
+// streamed; the trace's chunks are those stored when the request came (a running run too).
+Answer trace_mat(Lab& lab, Call& call) {
+  VisibleRun v = visible_run(lab, call);
+  MatTrace t;
+  t.run_id = v.id;
+  t.extent = lab.store.trace_extent(v.id);
+  if (t.extent.rows > kMatMaxRows)
+    throw HttpError{http::status::payload_too_large, "run " + std::to_string(v.id) + " has " + std::to_string(t.extent.rows) +
+                                                         " samples; a MAT version 5 file holds at most " + std::to_string(kMatMaxRows) +
+                                                         " per column: download trace.csv"};
+  t.columns = v.run.columns;
+  t.preset = v.run.summary.preset;
+  t.run = run_summary_json(v.run.summary);
+  t.run.erase("metrics");
+  t.document = std::move(v.run.document);
+  t.metrics = v.run.summary.metrics;
+  Answer a;
+  a.response = make_response(call.req, http::status::ok, "", "application/x-matlab-data");
+  a.response.chunked(true);
+  a.response.set(http::field::content_disposition, "attachment; filename=\"run-" + std::to_string(v.id) + ".mat\"");
+  a.stream = mat_trace_source(lab.store, std::move(t));
+  return a;
+}
+
 Answer trace_json(Lab& lab, Call& call) {
   const VisibleRun v = visible_run(lab, call);
   Answer a;
@@ -159,6 +184,7 @@ std::vector<Route> run_routes() {
       {v::delete_, "/api/runs/{id}", "delete one of your runs", delete_run},
       {v::get, "/api/runs/{id}/trace.csv", "a run's full-rate trace as CSV", trace_csv},
       {v::get, "/api/runs/{id}/trace.json", "a run's full-rate trace as JSON columns", trace_json},
+      {v::get, "/api/runs/{id}/trace.mat", "a run's full-rate trace, document and metrics as a MATLAB MAT file", trace_mat},
       {v::post, "/api/runs/{id}/replay", "re-run the stored document in batch and compare bit for bit", replay},
   };
 }
