@@ -64,7 +64,7 @@ Answer preview(Lab&, Call& call) {
 Answer design(Lab&, Call& call) {
   call.need_user();
   const json body = object_with(parse_body(call.req), {"experiment", "locus", "bode_points"}, "body");
-  if (!body.contains("experiment")) throw HttpError(http::status::bad_request, "body.experiment: missing: the experiment document to analyse");
+  if (!body.contains("experiment")) throw HttpError{http::status::bad_request, "body.experiment: missing: the experiment document to analyse"};
   const auto ex = config::parse_experiment(body["experiment"], sim::parse_options());
   json options = json::object();
   for (const char* k : {"locus", "bode_points"})
