@@ -291,6 +291,17 @@ async function main() {
       assert.match(hidden, /Hidden:/);
       assert.match(hidden, new RegExp(`seed ${HIDDEN_SEED}`));
       assert.match(hidden, /mass_kg = /, 'the instructor sees the drawn parameter');
+      // the heavier hidden ball misses the steady-state bound: its "why" is in the measured
+      // column's unit (mm), not the stored reason's SI metres
+      const rows = await tp.locator(`section.plant[data-plant="${HIDDEN_NAME}"] table.breakdown tbody tr`).evaluateAll((trs) =>
+        trs.map((tr) => [...tr.querySelectorAll('th, td')].map((td) => td.textContent.trim())));
+      const failed = rows.filter((r) => r[4] !== '');
+      assert.ok(failed.length >= 1, `a failed criterion on the hidden plant: ${JSON.stringify(rows)}`);
+      for (const [criterion, measured, , , why] of failed) {
+        const unit = measured.split(' ').pop();
+        assert.ok(why.startsWith(measured.replace(/^-/, '')) || why.includes(measured), `${criterion}: the why "${why}" does not restate the measured ${measured}`);
+        if (unit === 'mm') assert.match(why, / mm\|? > [0-9.]+ mm: (\|value\| )?must be at most [0-9.]+ mm$/, `${criterion}: ${why}`);
+      }
       assert.equal(await tp.locator('section.plant[data-plant="nominal"] table.breakdown tbody tr').count(), 3);
       await tp.locator('.subs-view').scrollIntoViewIfNeeded();
       await shot(tp, '20-instructor-submissions');
