@@ -440,6 +440,8 @@ async function main() {
       await page.locator('.run-detail .plots figure.plot').first().waitFor();
       assert.equal(await page.locator('.run-detail .plots').getAttribute('data-rows'), '3000');
       assert.match(await page.locator('.run-detail .changes-list').innerText(), /r → 9\.5 mm/);
+      // the stored run's gap plot carries the linear model too, said to leave out the live change
+      await page.waitForFunction(() => document.querySelector('.run-detail .plots')?.dataset.overlay === 'linear model (without the live changes)', null, { timeout: 10000 });
       const dl = page.waitForEvent('download');
       await page.getByRole('link', { name: 'Download CSV' }).click();
       const d = await dl;

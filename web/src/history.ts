@@ -7,6 +7,7 @@ import { el, esc, fmt, INPUT_UNIT, metricText } from './format';
 import { metricsTable } from './metrics';
 import { overlayRuns } from './overlay';
 import { pythonCopy, pythonSnippet } from './python-snippet';
+import type { DesignResult } from './bench/design-views';
 import { TraceView } from './traceview';
 
 const COLS: { key: string; label: string; sort?: string; metric?: string; unit?: string }[] = [
@@ -197,6 +198,7 @@ export class History {
     const num = (v: unknown) => (typeof v === 'number' ? v : undefined);   // the expanded document has both limits
     this.view = new TraceView(plots, trace.columns, run.sample_time_s, trace.rows, unit, num(ctl.output_min), num(ctl.output_max));
     this.view.load(trace.data, trace.rows);
+    void this.modelOverlay(run, this.view);
     for (const c of run.changes ?? []) this.view.addMarker({ t: c.sample * run.sample_time_s, kind: 'changed', label: changeLabel(c.change) });
     find(d, '.metrics', HTMLElement).append(metricsTable(run.metrics ?? {}, unit));
     const ol = find(d, '.changes-list ol', HTMLOListElement);
@@ -204,6 +206,16 @@ export class History {
     for (const c of run.changes ?? []) ol.append(el('li', {}, `${fmt(c.sample * run.sample_time_s)} s (sample ${c.sample}): ${changeLabel(c.change)}`));
     find(d, 'pre', HTMLPreElement).textContent = JSON.stringify(run.document, null, 2);
     find(d, 'h2', HTMLHeadingElement).focus();
+  }
+
+  /** The linear model's prediction of the stored run (POST /api/design on its document), dashed
+   * on its gap plot; a law without a linear design, or a document no longer accepted, has none. */
+  private async modelOverlay(run: RunDetail, view: TraceView) {
+    try {
+      const r = await api<DesignResult>('POST', '/api/design', { experiment: run.document, locus: { points: 3 }, bode_points: 20 });
+      const label = run.changes?.length ? 'linear model (without the live changes)' : 'linear model';
+      if (this.view === view) view.setOverlay('gap', label, r.prediction.t_s, r.prediction.gap_m);
+    } catch { /* no linear model of this run */ }
   }
 
   async overlay() {
