@@ -141,7 +141,7 @@ json prediction_json(const LinearLoop& l, const Experiment& ex, const ctl::Nomin
   const Matrix& D = l.closed_d.D;
   const auto n = A.rows();
   const bool stable = unstable_count(A.eigenvalues(), true) == 0;
-  Vector in(2), x = Vector::Zero(n), y(2);
+  Vector in(2), x = Vector::Zero(n), xn(n), y(2);
   in << ex.reference->value(0.0) - g0, l.bias;
   if (stable) x = (Matrix::Identity(n, n) - A).partialPivLu().solve(B * in);
   json t = json::array(), r = json::array(), gap = json::array(), u = json::array();
@@ -152,7 +152,8 @@ json prediction_json(const LinearLoop& l, const Experiment& ex, const ctl::Nomin
     const double tk = static_cast<double>(k) * Ts;
     const double rk = ex.reference->value(tk);
     in(0) = rk - g0;
-    y.noalias() = C * x + D * in;
+    y.noalias() = C * x;
+    y.noalias() += D * in;
     const double gk = g0 + y(0), uk = l.u_eq + l.bias + y(1);
     if (travel.is_null() && (gk < model.gap_min_m() || gk > model.gap_max_m())) travel = tk;
     if (has_u && saturates.is_null() && (uk < umin || uk > umax)) saturates = tk;
@@ -166,7 +167,9 @@ json prediction_json(const LinearLoop& l, const Experiment& ex, const ctl::Nomin
       diverged = tk;
       break;
     }
-    x = A * x + B * in;
+    xn.noalias() = A * x;
+    xn.noalias() += B * in;
+    x.swap(xn);
   }
   json out = {{"t_s", t}, {"reference_m", r}, {"gap_m", gap}, {"stride", stride}, {"leaves_travel_at_s", travel},
               {"diverged_at_s", diverged}, {"starts", stable ? "settled at the first reference" : "at rest at the operating gap (the loop is unstable)"}};
