@@ -667,6 +667,8 @@ void LabSession::remote_end_stored() {
 
 void LabSession::remote_lost(const std::string& reason) {
   std::lock_guard lock(mutex_);
+  // An end the station reported is published once stored (StationHub::ack_after holds this
+  // session for it), a lost link or not.
   if (!ended()) finish(SessionState::fault, reason);
 }
 

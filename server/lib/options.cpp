@@ -120,6 +120,7 @@ const std::vector<Field>& fields() {
       INT_FIELD(max_user_storage_bytes, 0, 1LL << 50, "stored bytes (documents and traces) of one user's runs, live ones at their planned size (413 beyond; 0: no quota)"),
       INT_FIELD(store_queue_high_water_bytes, 1 << 20, 1LL << 40, "storage writer backlog, bytes, above which new sessions are refused (503); live sessions' writes are never refused"),
       INT_FIELD(max_concurrent_replays, 1, 64, "replays (POST /api/runs/{id}/replay) computed at once; another waits its turn as 429"),
+      INT_FIELD(max_concurrent_designs, 1, 64, "long design views (POST /api/design: over 2e5 predicted samples, 101 locus values or 1000 frequencies) computed at once; another waits its turn as 429"),
       REAL_FIELD(frame_rate_hz, 1.0, 1000.0, "WebSocket frames per second sent to each viewer"),
       INT_FIELD(ws_queue_frames, 1, 100000, "frames queued for a slow viewer before frames are dropped"),
       INT_FIELD(ws_send_buffer_bytes, 0, 1 << 26, "kernel send buffer of a viewer's socket, bytes (0: the system's)"),

@@ -121,12 +121,13 @@ StationHub::Upload* StationHub::upload_of(std::int64_t station_id, std::int64_t 
   return &uploads_.emplace(Key{station_id, run_id}, std::move(u)).first->second;
 }
 
-void StationHub::ack_after(StoreWriter::Job job, std::int64_t station_id, std::int64_t run_id, std::int64_t seq, bool ends) {
+void StationHub::ack_after(StoreWriter::Job job, std::int64_t station_id, std::int64_t run_id, std::int64_t seq, bool ends,
+                           std::weak_ptr<LabSession> ended) {
   // The end of a run: its viewers get the stopped event once it is stored (or given up), so that
-  // a page that fetches the run then finds its outcome and metrics.
-  auto tell_viewers = [this, run_id, ends] {
-    if (!ends) return;
-    if (auto s = live(run_id)) s->remote_end_stored();
+  // a page that fetches the run then finds its outcome and metrics. The session is held from
+  // the `ended` message on: a link lost meanwhile forgets it here (gone()), not its viewers.
+  auto tell_viewers = [ended] {
+    if (auto s = ended.lock()) s->remote_end_stored();
   };
   job.on_stored = [this, station_id, run_id, seq, ends, tell_viewers] {
     {
@@ -276,7 +277,7 @@ std::string StationHub::message(std::int64_t station_id, std::uint64_t serial, c
       job.run = [run, f](Store& st) { st.finish_run(run, f); };
       auto s = session_of();
       if (s) s->remote_ended(m.outcome, m.text, m.metrics);
-      ack_after(std::move(job), station_id, run, m.seq, true);
+      ack_after(std::move(job), station_id, run, m.seq, true, s);
       return "";
     }
   }

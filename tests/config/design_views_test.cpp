@@ -183,6 +183,53 @@ TEST(DesignViews, APdsLoopIsItsGainTimesThePlantAndTheTfAndSsFormsAgree) {
   }
 }
 
+// A student's state-space law fed (s·r, s·y) sees the absolute reference and gap: the same PD
+// written that way predicts what its error form predicts, on a step too; and fed back on the
+// measurement only, with the reference folded into its offset, it settles where the error form
+// does (before, the constant s·g0 on both inputs was dropped: 67 mm predicted for 9 mm).
+TEST(DesignViews, AStudentsTwoInputLawIsModelledOnTheAbsoluteSignals) {
+  const double Kp = -1440.0, Td = 0.0534, tau = 0.002, offset = 10.95;
+  const double D = Kp * (tau + Td) / tau, C = (Kp - D) / tau;
+  const json tf = {{"type", "transfer-function"}, {"parameters", {{"num", {Kp * (tau + Td), Kp}}, {"den", {tau, 1.0}}, {"offset", offset}}}};
+  const json two = {{"type", "state-space"},
+                    {"parameters", {{"A", {{-1.0 / tau}}}, {"B", {{1.0, -1.0}}}, {"C", {{C}}}, {"D", {{D, -D}}},
+                                    {"input", "reference-and-measurement"}, {"offset", offset}}}};
+  const json step = {{"type", "steps"}, {"initial_m", 0.009}, {"steps", {{{"time_s", 0.5}, {"value_m", 0.00901}}}}};
+  const json a = views(experiment("quanser-maglev", tf, step, 1.5)), b = views(experiment("quanser-maglev", two, step, 1.5));
+  EXPECT_NEAR(b["operating_gap_m"].get<double>(), a["operating_gap_m"].get<double>(), 1e-12);
+  ASSERT_EQ(a["prediction"]["gap_m"].size(), b["prediction"]["gap_m"].size());
+  for (size_t i = 0; i < a["prediction"]["gap_m"].size(); ++i) {
+    EXPECT_NEAR(b["prediction"]["gap_m"][i].get<double>(), a["prediction"]["gap_m"][i].get<double>(), 1e-9) << i;
+    EXPECT_NEAR(b["prediction"]["u"][i].get<double>(), a["prediction"]["u"][i].get<double>(), 1e-6) << i;
+  }
+  // on the measurement alone: u = offset + Kp·r0 − C(s)·y, the same law for r = r0
+  json meas = two;
+  meas["parameters"]["B"] = {{0.0, -1.0}};
+  meas["parameters"]["D"] = {{0.0, -D}};
+  meas["parameters"]["offset"] = offset + Kp * 0.009;
+  const json constant = {{"type", "constant"}, {"value_m", 0.009}};
+  const json c1 = views(experiment("quanser-maglev", tf, constant, 1.0)), c2 = views(experiment("quanser-maglev", meas, constant, 1.0));
+  EXPECT_NEAR(c2["operating_gap_m"].get<double>(), c1["operating_gap_m"].get<double>(), 1e-9);
+  EXPECT_NEAR(c2["prediction"]["gap_m"].back().get<double>(), c1["prediction"]["gap_m"].back().get<double>(), 1e-9);
+  EXPECT_NEAR(c2["prediction"]["u"].back().get<double>(), c1["prediction"]["u"].back().get<double>(), 1e-6);
+  EXPECT_LT(std::abs(c1["operating_gap_m"].get<double>() - 0.009), 1e-4) << "a PD's small steady-state error";
+}
+
+// A big student controller is refused before its views cost O(n³) per frequency.
+TEST(DesignViews, AControllerOfManyStatesIsRefused) {
+  json A = json::array(), B = json::array(), C = json::array({json::array()});
+  for (int i = 0; i < 40; ++i) {
+    json row = json::array();
+    for (int j = 0; j < 40; ++j) row.push_back(i == j ? -100.0 : 0.0);
+    A.push_back(row);
+    B.push_back({1.0});
+    C[0].push_back(1.0);
+  }
+  const json ss = {{"type", "state-space"}, {"parameters", {{"A", A}, {"B", B}, {"C", C}, {"offset", 10.95}}}};
+  const std::string why = refusal(experiment("quanser-maglev", ss, {{"type", "constant"}, {"value_m", 0.009}}), json::object());
+  EXPECT_NE(why.find("at most 24 states; this one has 40"), std::string::npos) << why;
+}
+
 TEST(DesignViews, ALocusOverKpIsTheLoopGainLocusScaled) {
   const json pd = {{"type", "pd"}, {"parameters", {{"Kp", -0.643}, {"Td_s", 0.079}, {"offset", 0.295}, {"error_unit", "cm"}}}};
   const json doc = experiment("cauca-lowcost", pd, {{"type", "constant"}, {"value_m", 0.005}});

@@ -417,6 +417,40 @@ TEST_F(Hardened, ReplaysRunOneAtATime) {
   std::printf("6 replays at once: %d ran, %d were told to wait\n", ok, busy);
 }
 
+// Long design views (POST /api/design over 2e5 predicted samples) take one slot at a time
+// (max_concurrent_designs = 1): the ones past it are told to wait, the usual short ones are not,
+// and the server answers other requests meanwhile.
+TEST_F(Hardened, LongDesignViewsOneAtATimeShortOnesFree) {
+  HttpClient ana = signed_in("ana");
+  json doc = example("cauca_pd_table4.json", 600.0);
+  doc["sample_time_s"] = 0.0003;   // 2e6 predicted samples
+  std::vector<std::future<Reply>> replies;
+  for (int i = 0; i < 6; ++i)
+    replies.push_back(std::async(std::launch::async, [&] {
+      HttpClient c(server->port());
+      c.cookie = ana.cookie;
+      return c.post("/api/design", json{{"experiment", doc}, {"locus", {{"points", 401}}}});
+    }));
+  json shortdoc = example("cauca_pd_table4.json", 3.0);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(ana.post("/api/design", json{{"experiment", shortdoc}}).status, 200);
+  int ok = 0, busy = 0;
+  for (auto& f : replies) {
+    const Reply rep = f.get();
+    if (rep.status == 200) {
+      ++ok;
+      EXPECT_EQ(rep.js()["prediction"]["t_s"].size(), 2001u) << "every 1000th of 2e6 samples, and the last";
+    } else {
+      EXPECT_EQ(rep.status, 429) << rep.body;
+      EXPECT_NE(rep.body.find("max_concurrent_designs"), std::string::npos) << rep.body;
+      ++busy;
+    }
+  }
+  EXPECT_GE(ok, 1);
+  EXPECT_GE(busy, 1) << "two handler threads took long design views at once";
+  std::printf("6 long design views at once: %d ran, %d were told to wait\n", ok, busy);
+  expect_serving();
+}
+
 // ---------------------------------------------------------------- sign-in and sessions
 
 TEST_F(Hardened, CookieRequestsMustBeJsonAndSameOrigin) {

@@ -260,12 +260,18 @@ export class TraceView {
   private overlayValues(p: number, i0: number, i1: number): Float64Array {
     const o = this.overlays.get(p)!;
     const out = new Float64Array(i1 - i0).fill(NaN);
+    // evenly spaced but for the last point (the run's last sample): index from time, then step
+    // to the interval that holds t
     const t0 = o.t[0], dt = o.t[1] - o.t[0], last = o.t.length - 1;
     for (let i = i0; i < i1; i++) {
-      const x = (this.cols[0][i] - t0) / dt;
-      if (!(x >= 0) || x > last) continue;
-      const k = Math.min(last - 1, Math.floor(x));
-      out[i - i0] = o.y[k] + (o.y[k + 1] - o.y[k]) * (x - k);
+      const t = this.cols[0][i];
+      if (!(t >= t0) || t > o.t[last] || !(dt > 0)) continue;
+      let k = Math.min(last - 1, Math.floor((t - t0) / dt));
+      while (k > 0 && o.t[k] > t) k--;
+      while (k < last - 1 && o.t[k + 1] < t) k++;
+      const a = o.y[k], b = o.y[k + 1];
+      if (a == null || b == null) continue;   // a value the server could not give (null in JSON)
+      out[i - i0] = a + (b - a) * ((t - o.t[k]) / (o.t[k + 1] - o.t[k]));
     }
     return out;
   }

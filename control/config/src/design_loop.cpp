@@ -67,7 +67,8 @@ Vector trim(const Vector& p) {
 // coefficients, which are zero in exact arithmetic when C·A^k·B = 0, are set to zero.
 TransferFunction exact_tf(const StateSpace& p) {
   TransferFunction tf = ctl::ss2tf(p);
-  tf.num(0) = p.D(0, 0);   // exactly D: the coefficient of s^n
+  if (p.D(0, 0) != 0.0) return tf;   // the Markov parameters alone do not give the coefficients then
+  tf.num(0) = 0.0;   // exactly D: the coefficient of s^n
   Matrix AkB = p.B;
   const double scale = p.C.norm() * p.B.norm();
   double anorm = 1.0;
@@ -107,22 +108,27 @@ DiscreteLaw output_law(const Vector& nR, const Vector& nY, const Vector& dC, dou
   return {r.A.transpose(), r.C.transpose(), -y.C.transpose(), r.B.transpose(), r.D, -y.D};
 }
 
-void close_loop(LinearLoop& out, const StateSpace& plant_d, const Matrix& Cm, const DiscreteLaw& k) {
+// Bk, Dk: a constant input of the law (nc×1, 1×1; empty: none): a student's two-input system fed
+// the absolute gap and reference sees s·g0 on both.
+void close_loop(LinearLoop& out, const StateSpace& plant_d, const Matrix& Cm, const DiscreteLaw& k, const Matrix& Bk_in = {},
+                const Matrix& Dk_in = {}) {
   const auto n = plant_d.A.rows(), nc = k.Ac.rows();
   const Matrix& Ap = plant_d.A;
   const Matrix& Bp = plant_d.B;
   const Matrix& Cy = plant_d.C;
   const double dt = plant_d.dt;
-  Matrix A(n + nc, n + nc), B(n + nc, 2), C(2, n + nc), D = Matrix::Zero(2, 2);
+  Matrix A(n + nc, n + nc), B(n + nc, 3), C(2, n + nc), D = Matrix::Zero(2, 3);
+  const Matrix Bk = Bk_in.size() ? Bk_in : Matrix::Zero(nc, 1), Dk = Dk_in.size() ? Dk_in : Matrix::Zero(1, 1);
   A.topLeftCorner(n, n) = Ap + Bp * k.Dz * Cm;
   A.topRightCorner(n, nc) = Bp * k.Cc;
   A.bottomLeftCorner(nc, n) = k.Bz * Cm;
   A.bottomRightCorner(nc, nc) = k.Ac;
-  B.topRows(n) << Bp * k.Dr, Bp;
-  B.bottomRows(nc) << k.Br, Matrix::Zero(nc, 1);
+  B.topRows(n) << Bp * k.Dr, Bp, Bp * Dk;
+  B.bottomRows(nc) << k.Br, Matrix::Zero(nc, 1), Bk;
   C.topRows(1) << Cy, Matrix::Zero(1, nc);
   C.bottomRows(1) << k.Dz * Cm, k.Cc;
   D(1, 0) = k.Dr(0, 0);
+  D(1, 2) = Dk(0, 0);
   out.closed_d = {A, B, C, D, dt};
   Matrix Al = Matrix::Zero(n + nc, n + nc), Bl = Matrix::Zero(n + nc, 1), Cl(1, n + nc);
   Al.topLeftCorner(n, n) = Ap;
@@ -271,11 +277,10 @@ void linear_law_loop(LinearLoop& out, const ctl::LinearController& lc, const nlo
   if (!pinned) {
     const StateSpace& d = lc.discrete_system();
     // u = offset + C_r r + C_y y at rest: on the error, C_r = -C_y = s·dc
+    // u = offset + s·(dc_r·r + dc_1·y) at rest; on the error dc_1 = −dc_r
     const bool two_inputs = d.B.cols() == 2;
-    const double dc_r = s * dc_gain(d, 0), dc_y = two_inputs ? -s * dc_gain(d, 1) : dc_r;
-    out.operating_gap_m = std::abs(dc_r - dc_y) < 1e-12 * std::max(1.0, std::abs(dc_y)) || !std::isfinite(dc_y)
-                              ? settled_gap(model, r0, param(c, "offset"), dc_y)
-                              : r0;
+    const double dc_r = s * dc_gain(d, 0), dc_1 = two_inputs ? s * dc_gain(d, 1) : -dc_r;
+    out.operating_gap_m = !std::isfinite(dc_r) || !std::isfinite(dc_1) ? r0 : settled_gap(model, r0, param(c, "offset") + (dc_r + dc_1) * r0, -dc_1);
   }
   const Plant p = plant_at(model, out.operating_gap_m, Ts);
   out.u_eq = p.lin.u0;
@@ -283,11 +288,14 @@ void linear_law_loop(LinearLoop& out, const ctl::LinearController& lc, const nlo
   const bool two = ps.value("input", std::string("error")) == "reference-and-measurement";
   const StateSpace& d = lc.discrete_system();
   DiscreteLaw law{d.A, s * d.B.col(0), -s * d.B.col(0), d.C, s * d.D.col(0), -s * d.D.col(0)};
-  if (two) {
+  Matrix Bk, Dk;
+  if (two) {   // w = s·(r, y) of the absolute signals: s·g0 on both inputs beside the deviations
     law.Bz = s * d.B.col(1);
     law.Dz = s * d.D.col(1);
+    Bk = s * out.operating_gap_m * (d.B.col(0) + d.B.col(1));
+    Dk = s * out.operating_gap_m * (d.D.col(0) + d.D.col(1));
   }
-  close_loop(out, p.d, p.lin.sys.C, law);
+  close_loop(out, p.d, p.lin.sys.C, law, Bk, Dk);
   out.model = "the nominal plant linearized at the operating gap with the controller as discretized";
   if (ps.value("domain", std::string("continuous")) != "continuous") {
     out.no_continuous = "the controller is given in discrete time";

@@ -7,6 +7,7 @@
 #include "maglev/control/analysis.h"
 #include "maglev/control/controller.h"
 #include "maglev/control/frequency_response.h"
+#include "maglev/control/linear_controller.h"
 #include "maglev/control/nominal_model.h"
 #include "maglev/control/reference.h"
 
@@ -27,6 +28,7 @@ using nlohmann::json;
 
 constexpr long long kMaxPredictedSteps = 2'000'000;   // 2000 s at 1 ms
 constexpr size_t kPredictionPoints = 2000;
+constexpr Eigen::Index kMaxLoopStates = 24;   // plant and controller: the papers' loops have at most 6
 
 json finite_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
@@ -141,8 +143,8 @@ json prediction_json(const LinearLoop& l, const Experiment& ex, const ctl::Nomin
   const Matrix& D = l.closed_d.D;
   const auto n = A.rows();
   const bool stable = unstable_count(A.eigenvalues(), true) == 0;
-  Vector in(2), x = Vector::Zero(n), xn(n), y(2);
-  in << ex.reference->value(0.0) - g0, l.bias;
+  Vector in(3), x = Vector::Zero(n), xn(n), y(2);
+  in << ex.reference->value(0.0) - g0, l.bias, 1.0;
   if (stable) x = (Matrix::Identity(n, n) - A).partialPivLu().solve(B * in);
   json t = json::array(), r = json::array(), gap = json::array(), u = json::array();
   const bool has_u = !l.input_unit.empty();
@@ -157,7 +159,7 @@ json prediction_json(const LinearLoop& l, const Experiment& ex, const ctl::Nomin
     const double gk = g0 + y(0), uk = l.u_eq + l.bias + y(1);
     if (travel.is_null() && (gk < model.gap_min_m() || gk > model.gap_max_m())) travel = tk;
     if (has_u && saturates.is_null() && (uk < umin || uk > umax)) saturates = tk;
-    if (k % stride == 0 || k == steps - 1) {
+    if (k % stride == 0 || k == steps - 1 || (!travel.is_null() && travel.get<double>() == tk)) {
       t.push_back(tk);
       r.push_back(rk);
       gap.push_back(gk);
@@ -167,6 +169,7 @@ json prediction_json(const LinearLoop& l, const Experiment& ex, const ctl::Nomin
       diverged = tk;
       break;
     }
+    if (!travel.is_null()) break;   // the ball is on a stop: the linear model ends there
     xn.noalias() = A * x;
     xn.noalias() += B * in;
     x.swap(xn);
@@ -233,6 +236,10 @@ LocusRequest parse_locus(const json* opt, const LinearLoop& loop, const json& pa
   q.key = q.parameter.substr(0, bracket);
   if (bracket != std::string::npos) q.index = std::stoul(q.parameter.substr(bracket + 1));
   q.nominal = nominal_value(params, q);
+  if (q.nominal == 0.0 && !r.has("parameter") && !has_from) {   // the default gain is 0 here: sweep the loop gain
+    q = LocusRequest{};
+    q.parameter = q.key = "loop_gain";
+  }
   double lo = from, hi = to;
   if (has_from != has_to) issues.add(has_from ? "locus.to" : "locus.from", nullptr, "give both from and to, or neither");
   if (!has_from && !has_to) {
@@ -241,6 +248,8 @@ LocusRequest parse_locus(const json* opt, const LinearLoop& loop, const json& pa
     hi = q.nominal * 10.0;
   }
   if (has_from && has_to && !(lo != hi)) issues.add("locus.to", opt ? &(*opt)["to"] : nullptr, "must differ from from");
+  if (!std::isfinite(hi - lo) || std::abs(lo) > 1e12 || std::abs(hi) > 1e12)
+    issues.add("locus.to", nullptr, "from and to must lie within ±1e12");
   if (!issues.empty()) return q;
   const bool logarithmic = lo * hi > 0.0;
   if (logarithmic) {
@@ -369,18 +378,29 @@ json design_views(const Experiment& ex, const json& options) {
   const auto bode_points = top.integer("bode_points", 400, 20, 2000);
   top.finish();
   const json& controller = ex.document.at("controller");
+  if (const auto* lc = dynamic_cast<const ctl::LinearController*>(ex.controller.get());
+      lc && lc->discrete_system().A.rows() > kMaxLoopStates) {
+    issues.add("controller", nullptr, "the design views take controllers of at most " + std::to_string(kMaxLoopStates) +
+                                          " states; this one has " + std::to_string(lc->discrete_system().A.rows()));
+    issues.throw_if_any();
+  }
   LinearLoop loop;
   try {
     loop = linear_loop(*ex.controller, controller, *ex.controller_model, ex.sample_time_s, ex.reference->value(0.0));
-  } catch (const std::exception& e) {   // DesignError (no linear design), ParameterError (no equilibrium)
+  } catch (const std::invalid_argument& e) {   // DesignError (no linear design), ParameterError (no equilibrium)
     issues.add("controller.type", &controller.at("type"), std::string(e.what()).substr(0, 300));
+    issues.throw_if_any();
+  }
+  if (loop.closed_d.A.rows() > kMaxLoopStates) {   // the views cost O(n³) per frequency and per locus value
+    issues.add("controller", nullptr, "the design views take loops of at most " + std::to_string(kMaxLoopStates) +
+                                          " states; this one has " + std::to_string(loop.closed_d.A.rows()));
     issues.throw_if_any();
   }
   const LocusRequest q = parse_locus(locus, loop, controller.at("parameters"), issues);
   issues.throw_if_any();
   try {
     return views_json(loop, q, ex, controller, static_cast<int>(bode_points.value_or(400)));
-  } catch (const std::exception& e) {   // DesignError, ParameterError of a degenerate loop
+  } catch (const std::invalid_argument& e) {   // DesignError, ParameterError of a degenerate loop
     issues.add("controller", nullptr, "the design views cannot be computed for this loop: " + std::string(e.what()).substr(0, 300));
     issues.throw_if_any();
   }

@@ -46,6 +46,20 @@ struct Lab {
   FailureThrottle join_throttle{20000};    // wrong join codes (course_routes.cpp)
   std::string device_key;                  // signs the device cookies (Store::server_secret)
   std::atomic<int> replays_running{0};     // replays computing now (run_routes.cpp)
+  std::atomic<int> designs_running{0};     // design views computing now (preset_routes.cpp)
+};
+
+// Counts a computation (a replay, design views) running for as long as it lives; past `limit`
+// at once it refuses with 429 and Retry-After, naming the option that sets the limit.
+class ComputeSlot {
+ public:
+  ComputeSlot(std::atomic<int>& running, int limit, const std::string& what, const std::string& option);
+  ~ComputeSlot() { running_.fetch_sub(1); }
+  ComputeSlot(const ComputeSlot&) = delete;
+  ComputeSlot& operator=(const ComputeSlot&) = delete;
+
+ private:
+  std::atomic<int>& running_;
 };
 
 // The routes of each resource, in the order the router tries them.

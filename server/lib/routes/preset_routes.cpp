@@ -8,6 +8,8 @@
 #include "maglev/config/experiment.h"
 #include "maglev/sim/simulated_rig.h"
 
+#include <optional>
+
 namespace maglev::server {
 namespace {
 
@@ -61,11 +63,21 @@ Answer preview(Lab&, Call& call) {
 // The design views of a whole experiment (config::design_views): Bode and margins, pole-zero
 // maps, the predicted run, a root locus. The experiment is read as a run would read it (its
 // errors have the document's paths); the options' errors have theirs (locus.parameter, ...).
-Answer design(Lab&, Call& call) {
+Answer design(Lab& lab, Call& call) {
   call.need_user();
   const json body = object_with(parse_body(call.req), {"experiment", "locus", "bode_points"}, "body");
   if (!body.contains("experiment")) throw HttpError{http::status::bad_request, "body.experiment: missing: the experiment document to analyse"};
   const auto ex = config::parse_experiment(body["experiment"], sim::parse_options());
+  // A dear request (a long prediction, a fine locus or Bode plot: up to about 0.2 s) takes one of
+  // max_concurrent_designs slots, so that they never hold every handler thread; the page's
+  // usual ones (a run of a minute, 81 locus values, 400 frequencies: milliseconds) need none.
+  const auto asked = [&](const char* group, const char* key, long long fallback) {
+    const json* g = group ? (body.contains(group) && body[group].is_object() ? &body[group] : nullptr) : &body;
+    return g && g->contains(key) && (*g)[key].is_number() ? (*g)[key].get<double>() : static_cast<double>(fallback);
+  };
+  const bool dear = ex.duration_s / ex.sample_time_s > 2e5 || asked("locus", "points", 81) > 101 || asked(nullptr, "bode_points", 400) > 1000;
+  std::optional<ComputeSlot> slot;
+  if (dear) slot.emplace(lab.designs_running, lab.options.max_concurrent_designs, "long design view(s)", "max_concurrent_designs");
   json options = json::object();
   for (const char* k : {"locus", "bode_points"})
     if (body.contains(k)) options[k] = body[k];

@@ -8,25 +8,6 @@
 namespace maglev::server {
 namespace {
 
-// Counts a replay running for as long as it lives; refuses past the limit.
-class ReplaySlot {
- public:
-  ReplaySlot(std::atomic<int>& running, int limit) : running_(running) {
-    if (running_.fetch_add(1) >= limit) {
-      running_.fetch_sub(1);
-      throw HttpError{http::status::too_many_requests,
-                      "the server computes " + std::to_string(limit) +
-                          " replay(s) at once (max_concurrent_replays); try again in a moment",
-                      nullptr, 2};
-    }
-  }
-  ~ReplaySlot() { running_.fetch_sub(1); }
-  ReplaySlot(const ReplaySlot&) = delete;
-  ReplaySlot& operator=(const ReplaySlot&) = delete;
-
- private:
-  std::atomic<int>& running_;
-};
 
 std::int64_t int_parameter(const std::string& key, const std::string& val, std::int64_t lo, std::int64_t hi) {
   std::int64_t x = 0;
@@ -170,11 +151,21 @@ Answer trace_json(Lab& lab, Call& call) {
 Answer replay(Lab& lab, Call& call) {
   const VisibleRun v = visible_run(lab, call);
   no_body(call);
-  ReplaySlot slot(lab.replays_running, lab.options.max_concurrent_replays);
+  ComputeSlot slot(lab.replays_running, lab.options.max_concurrent_replays, "replay(s)", "max_concurrent_replays");
   return reply(call, compare_replay(lab.store, v.id, v.run));
 }
 
 }  // namespace
+
+ComputeSlot::ComputeSlot(std::atomic<int>& running, int limit, const std::string& what, const std::string& option)
+    : running_(running) {
+  if (running_.fetch_add(1) >= limit) {
+    running_.fetch_sub(1);
+    throw HttpError{http::status::too_many_requests,
+                    "the server computes " + std::to_string(limit) + " " + what + " at once (" + option + "); try again in a moment",
+                    nullptr, 2};
+  }
+}
 
 std::vector<Route> run_routes() {
   using v = http::verb;

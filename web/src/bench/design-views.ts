@@ -227,6 +227,13 @@ export class DesignViews {
 
   /** The form's document changed (null: a field is invalid): views of it when the panel is open. */
   update(doc: ExperimentDocument | null) {
+    const type = (doc?.controller as { type?: string } | undefined)?.type;
+    const before = (this.doc?.controller as { type?: string } | undefined)?.type;
+    if (doc && before !== undefined && type !== before) {   // another law: its own default locus
+      this.param.replaceChildren();
+      this.from.value = '';
+      this.to.value = '';
+    }
     this.doc = doc;
     if (this.root.open) this.schedule(500);
   }
@@ -249,8 +256,8 @@ export class DesignViews {
 
   private async fetch() {
     const doc = this.doc;
+    const seq = ++this.seq;   // an answer still coming for an earlier document is not shown
     if (!doc) { this.setStatus('error', 'Design views: fix the fields marked in red.'); return; }
-    const seq = ++this.seq;
     this.setStatus('loading', 'Computing the design views…');
     try {
       const r = await api<DesignResult>('POST', '/api/design', { experiment: doc, ...this.options() });

@@ -60,6 +60,7 @@ struct ServerOptions {
   std::int64_t max_user_storage_bytes = std::int64_t{1} << 30;   // 0: no quota
   std::int64_t store_queue_high_water_bytes = std::int64_t{256} << 20;
   int max_concurrent_replays = 1;          // replays run at once (the others wait: 429)
+  int max_concurrent_designs = 1;          // long design views (POST /api/design) computed at once (429 beyond)
   double frame_rate_hz = 50.0;
   int ws_queue_frames = 64;                // frames queued per viewer before frames are dropped
   int ws_send_buffer_bytes = 0;            // SO_SNDBUF of a viewer's socket (0: the system's)

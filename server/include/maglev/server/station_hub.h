@@ -84,7 +84,9 @@ class StationHub {
   Upload* upload_of(std::int64_t station_id, std::int64_t run_id, std::unique_lock<std::mutex>& lock);
   // Queues the job; the station's seq is acknowledged once it is committed. `ends` forgets the
   // upload then (its end is stored).
-  void ack_after(StoreWriter::Job job, std::int64_t station_id, std::int64_t run_id, std::int64_t seq, bool ends = false);
+  // `ended`: the session of a run whose end this job stores; told once it is stored (or given up).
+  void ack_after(StoreWriter::Job job, std::int64_t station_id, std::int64_t run_id, std::int64_t seq, bool ends = false,
+                 std::weak_ptr<LabSession> ended = {});
   std::shared_ptr<LabSession> live(std::int64_t run_id);
 
   Store& store_;

@@ -28,9 +28,10 @@ struct Experiment;   // experiment.h
 //  negative feedback (the closed loop's characteristic polynomial is den + num), and the
 //  closed loop from the reference to the gap, T(s).
 //  Discrete: the loop as it runs, the zero-order-hold plant with the law's discrete form at
-//  the sample time: the closed loop with inputs (r − g0, d) and outputs (gap − g0, v), where d
-//  is a constant input offset (a PD's offset minus the equilibrium input) and the applied
-//  input is u_eq + d + v; and the loop gain broken at the plant input.
+//  the sample time: the closed loop with inputs (r − g0, d, 1) and outputs (gap − g0, v), where
+//  d is a constant input offset (a PD's offset minus the equilibrium input), 1 a constant input
+//  of the law (a two-input student system sees s·g0 on both inputs), and the applied input is
+//  u_eq + d + v; and the loop gain broken at the plant input.
 struct LinearLoop {
   std::string law;                    // the controller type
   std::string model;                  // what the linear model assumes, for the page
@@ -41,7 +42,7 @@ struct LinearLoop {
   std::optional<control::TransferFunction> loop_c;     // L(s)
   std::optional<control::TransferFunction> closed_c;   // T(s)
   std::string no_continuous;          // why loop_c is absent
-  control::StateSpace closed_d;       // 2 inputs, 2 outputs, dt = the sample time
+  control::StateSpace closed_d;       // 3 inputs, 2 outputs, dt = the sample time
   control::StateSpace loop_d;         // SISO
   control::ComplexVector observer_poles;   // continuous, listed beside the loop's
 };
