@@ -4,6 +4,7 @@
 // and cookies follow OWASP's authentication and CSRF cheat sheets. A second loopback address
 // (127.0.0.2, 127.0.0.3) stands in for a second client machine.
 #include "lab_client.h"
+#include "resident_memory.h"
 
 #include "maglev/server/api.h"
 #include "maglev/server/auth.h"
@@ -41,20 +42,7 @@ std::string raw_post(const std::string& target, const std::string& body, const s
 
 // AddressSanitizer keeps freed memory in quarantine (256 MiB by default), so the resident size
 // of a sanitizer build grows with every allocation, freed or not: the memory bounds are checked
-// in the release tree only (the sanitizer tree checks everything else of these tests).
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kResidentSizeMeaningful = false;
-#else
-constexpr bool kResidentSizeMeaningful = true;
-#endif
-
-long resident_kib() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
-  return 0;
-}
+// in the release tree only (kResidentSizeMeaningful, resident_memory.h).
 
 long metric(HttpClient& c, const std::string& name) {
   const std::string text = c.get("/metrics").body;

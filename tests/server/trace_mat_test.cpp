@@ -5,6 +5,7 @@
 // without samples; the largest run in bounded memory; no temporary file left behind, and a 503
 // when the temporary directory cannot take one; and the mat_csv_compare tool the browser tests use.
 #include "lab_client.h"
+#include "resident_memory.h"
 #include "mat_csv.h"
 
 #include "trace_export.h"
@@ -27,20 +28,6 @@ using maglev::server::Role;
 using mat_csv::MatVar;
 
 namespace {
-
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kResidentSizeMeaningful = false;   // AddressSanitizer's quarantine (security_test.cpp)
-#else
-constexpr bool kResidentSizeMeaningful = true;
-#endif
-
-long resident_kib() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
-  return 0;
-}
 
 json read_example(const std::string& name) {
   std::ifstream in(std::string(MAGLEV_SOURCE_DIR) + "/examples/" + name);
