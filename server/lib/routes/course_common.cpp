@@ -183,12 +183,15 @@ json submission_json(const SubmissionRecord& s, const AssignmentRecord& a, bool 
 }
 
 json job_json(const JobRecord& j, GradingJobs* runner) {
+  return job_json(j, runner && j.status == "running" ? runner->live_progress(j.id) : std::nullopt);
+}
+
+json job_json(const JobRecord& j, const std::optional<GradingJobs::Progress>& live) {
   std::int64_t done = j.done, total = j.total;
-  if (runner && j.status == "running")
-    if (auto live = runner->live_progress(j.id)) {
-      done = live->done;
-      total = live->total;
-    }
+  if (live && j.status == "running" && live->done >= done) {   // the fresher, and never below the stored tenth
+    done = live->done;
+    total = live->total;
+  }
   int percent = 0;
   if (j.status == "done") percent = 100;
   else if (total > 0) percent = static_cast<int>(std::min<std::int64_t>(100, done * 100 / total));

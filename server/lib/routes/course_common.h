@@ -9,6 +9,7 @@
 
 #include "maglev/grading/assignment.h"
 #include "maglev/server/course_store.h"
+#include "maglev/server/grading_jobs.h"
 
 #include <optional>
 #include <string>
@@ -51,6 +52,10 @@ json assignment_json(const AssignmentRecord& a, bool teacher);
 std::optional<double> final_points(const SubmissionRecord& s);   // the override, else the grade
 json submission_json(const SubmissionRecord& s, const AssignmentRecord& a, bool teacher);
 json job_json(const JobRecord& j, GradingJobs* runner);
+// With the runner's live progress read before the record `j` (GET /api/jobs/{id}, polled by the
+// page): a job that finishes in between reads "done", never "running" at a stored tenth below
+// the live value an earlier poll showed.
+json job_json(const JobRecord& j, const std::optional<GradingJobs::Progress>& live);
 std::string csv_field(const std::string& text);                  // always quoted (RFC 4180)
 std::string csv_row(const std::vector<std::string>& fields);
 
